@@ -134,10 +134,18 @@ K_l* ~ alpha_z^2 beta_z |nu| T / (tau rho) (1 / k_env + 1 / k_robot)
   factor 1 / (w_c T) below what the quasi-static view suggests.
   :func:`critical_fraction` converts.
 
+Time domain: :func:`confirm_in_time_domain` simulates the reduced Drake
+diagram at factors of K_l* and judges each run by :func:`envelope_ratio`
+(max |F| over the last window against the second, one period of the
+dominant mode each; > 1 divergent), with the durations of
+:func:`time_domain_plan`; :mod:`kinrefine.analysis.stability_multibody`
+applies the same criterion to the full nonlinear UR10 diagram.
+
 Scheduling: :func:`simulate_stiffness_jump` runs the loop through a
 tenfold stiffening of the contact with a fixed gain or with the gain of
 :mod:`kinrefine.systems.gain_scheduler` (k_env estimated online, K_l =
-0.1 K_l*(k_env_hat)).
+0.1 K_l*(k_env_hat)); :mod:`kinrefine.analysis.scheduler_demo` does the
+same on the UR10 multibody loop with the GainScheduler system.
 
 Scope: one axis, the phase frozen (the loop is fast against the motion
 along the path), P frozen (a frozen-time analysis; the real rho only falls
@@ -641,6 +649,59 @@ def envelope_ratio(t, F, window: float) -> tuple[float, float]:
     return ratio, float(t[-1] - window - window)
 
 
+def time_domain_plan(
+    dominant_eigenvalues, time_step: float, growth_decades: float
+) -> tuple[float, float]:
+    """(window, duration) [s] of a time-domain check of :func:`envelope_ratio`.
+
+    ``window`` is one period of the fastest dominant mode (so each window's
+    maximum samples the envelope of every run), ``duration`` lets the
+    slowest predicted envelope change by ``growth_decades`` decades between
+    the windows: separation + 2 windows.
+
+    Args:
+        dominant_eigenvalues: the dominant eigenvalue (complex) of each run's
+            sampled map A(K_l).
+        time_step: the map's period T [s].
+        growth_decades: decades of envelope change to wait for [-].
+    """
+    z = np.asarray(dominant_eigenvalues, dtype=complex)
+    rates = np.log(np.abs(z)) / time_step
+    omega = float(np.max(np.abs(np.angle(z)))) / time_step
+    if not omega > 0.0:
+        raise ValueError("the dominant modes must oscillate (complex eigenvalues)")
+    window = 2.0 * math.pi / omega
+    slowest = float(np.min(np.abs(rates)))
+    separation = positive_finite("growth_decades", growth_decades) * math.log(10.0)
+    return window, separation / slowest + 2.0 * window
+
+
+def judge_run(
+    t, F, window: float, *, K_l: float, factor: float, dominant, time_step: float
+) -> TimeDomainCheck:
+    """A :class:`TimeDomainCheck` of one run (t, F) against its prediction.
+
+    Args:
+        t, F: the run's sample times [s] and force [N].
+        window: the window of :func:`envelope_ratio` [s].
+        K_l, factor: the gain simulated [m/N] and K_l / K_l*.
+        dominant: the dominant eigenvalue of A(K_l) (complex).
+        time_step: the map's period T [s].
+    """
+    ratio, span = envelope_ratio(t, F, window)
+    radius = float(abs(dominant))
+    return TimeDomainCheck(
+        K_l=float(K_l),
+        factor=float(factor),
+        predicted_radius=radius,
+        predicted_rate=math.log(radius) / time_step,
+        observed_rate=math.log(ratio) / span,
+        envelope_ratio=ratio,
+        divergent=ratio > 1.0,
+        peak_force=float(np.max(np.abs(F))),
+    )
+
+
 def confirm_in_time_domain(
     params: AdmittanceLoopParams,
     factors=(0.8, 1.2),
@@ -652,33 +713,22 @@ def confirm_in_time_domain(
 
     The duration is chosen so that the slowest predicted envelope changes
     by ``growth_decades`` decades between the windows of
-    :func:`envelope_ratio` (one period of the dominant mode each).
+    :func:`envelope_ratio` (one period of the dominant mode each,
+    :func:`time_domain_plan`).
     """
     if _open_loop(params):
         raise ValueError("no loop to confirm: k_env = 0 or nu = 0")
     K_star = critical_gain(params) if K_l_star is None else K_l_star
     T = params.time_step
     gains = [factor * K_star for factor in factors]
-    loci = eigenvalue_locus(params, gains)
-    rates = np.log(np.abs(loci[:, 0])) / T
-    omega = float(np.max(np.abs(np.angle(loci[:, 0])))) / T
-    window = 2.0 * math.pi / omega
-    separation = growth_decades * math.log(10.0) / float(np.min(np.abs(rates)))
-    duration = separation + 2.0 * window
+    dominant = eigenvalue_locus(params, gains)[:, 0]
+    window, duration = time_domain_plan(dominant, T, growth_decades)
     checks = []
-    for factor, K_l, locus, rate in zip(factors, gains, loci, rates):
+    for factor, K_l, z in zip(factors, gains, dominant):
         run = simulate_admittance_loop(params, K_l, duration)
-        ratio, span = envelope_ratio(run.t, run.F, window)
         checks.append(
-            TimeDomainCheck(
-                K_l=float(K_l),
-                factor=float(factor),
-                predicted_radius=float(abs(locus[0])),
-                predicted_rate=float(rate),
-                observed_rate=math.log(ratio) / span,
-                envelope_ratio=ratio,
-                divergent=ratio > 1.0,
-                peak_force=float(np.max(np.abs(run.F))),
+            judge_run(
+                run.t, run.F, window, K_l=K_l, factor=factor, dominant=z, time_step=T
             )
         )
     return checks

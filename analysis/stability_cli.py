@@ -3,6 +3,7 @@
 Usage::
 
     kinrefine stability --variant b --robot ur10 --out DIR [--quick]
+    kinrefine stability --variant b --robot ur10 --scheduler-demo --out DIR
     kinrefine stability --variant a --robot panda --out DIR
     kinrefine stability --variant c --robot lwr4 --out DIR
 
@@ -42,14 +43,50 @@ the tangent too).  Default: the paper's robot of the variant.
   * ``eigenvalue_loci``: {"k_env": [...], "gains": (L,), "real", "imag":
     (len(k_env), L, n)}: all eigenvalues along the gain sweep, by
     decreasing modulus.
+  * b only, ``agreement``: {"reference": "analytic", "k_env": the decades
+    1e2-1e6 [N/m], "critical_gain": {method: (5,)} for ``analytic``,
+    ``drake`` (not with ``--quick``), ``multibody`` and ``closed_form``,
+    "max_relative_deviation": {method: max |K_l* / analytic - 1| over
+    ``k_env_grid``}}; printed as a table by the command
+    (:func:`agreement_table`).
+  * b only, not with ``--quick``, ``time_domain_multibody``: one entry per
+    k_env of :data:`~kinrefine.analysis.stability_multibody.TIME_DOMAIN_K_ENV`
+    (1e2, 1e4, 1e6 N/m), the full nonlinear UR10 diagram simulated at 0.8
+    and 1.2 times its own linearisation's K_l*
+    (:func:`~kinrefine.analysis.stability_multibody.confirm_multibody_in_time_domain`):
+    ``k_env`` [N/m], ``critical_gain`` [m/N], ``window`` (one period of the
+    dominant mode) [s], ``duration`` [s], and ``runs``, each with the
+    fields of :class:`~kinrefine.analysis.stability.TimeDomainCheck`
+    (``K_l``, ``factor``, ``predicted_radius``, ``predicted_rate`` and
+    ``observed_rate`` [1/s], ``envelope_ratio``, ``divergent``,
+    ``peak_force`` [N]) and the logged ``t`` [s], ``F`` [N].  The
+    divergence criterion (:func:`~kinrefine.analysis.stability.envelope_ratio`):
+    max |F| over the last window against max |F| over the second; > 1 is
+    divergent.
+  * b only, not with ``--quick``, ``time_domain_station``: the same at
+    :data:`STATION_K_ENV` (1e4 N/m) with the UR10 station's stiff arm
+    (``arm="station"``: Drake's differential IK, torque saturation, the
+    wrist F/T sensor; :data:`~kinrefine.analysis.stability_multibody.ARMS`).
 * ``seconds``: wall time of the computation.
+
+``--scheduler-demo`` (variant b, ur10) runs
+:func:`~kinrefine.analysis.scheduler_demo.run_scheduler_demo` instead of the
+sweep: the UR10 station's stiff arm (differential IK, torque limits, wrist
+F/T sensor) against a spring whose stiffness jumps tenfold mid-pass, with
+the scheduled, the free-motion and the safe fixed gain.  It writes
+``DIR/scheduler.json`` (keys in
+:func:`~kinrefine.analysis.scheduler_demo.scheduler_report`) and
+``scheduler_stiffness_jump`` (F, K_l and k_env_hat against t) and prints
+the three passes' numbers (:func:`scheduler_summary`).
 
 Figures (PDF and PNG, :mod:`kinrefine.analysis.style`) per loop:
 ``{loop}_stability_map`` (spectral radius over (k_env, gain) with the
 critical-gain curve), ``{loop}_critical_gain`` (every method on one plot)
 and ``{loop}_eigenvalue_loci`` (the loci in the z-plane with the unit
-circle).  ``--quick`` uses 12 x 12 grids instead of 30 x 30 (b: and skips
-the Drake-diagram bisection, the slowest method).
+circle); with ``time_domain_multibody``, ``normal_learning_time_domain``
+(F(t) of each run, the criterion's windows shaded).  ``--quick`` uses
+12 x 12 grids instead of 30 x 30 (b: and skips the Drake-diagram
+bisection and the time-domain runs, the slowest parts).
 """
 
 from __future__ import annotations
@@ -64,8 +101,17 @@ import numpy as np
 
 from kinrefine.analysis import stability, stability_variants
 from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
-from kinrefine.analysis.stability_multibody import MultibodyLoop
-from kinrefine.analysis.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
+from kinrefine.analysis.stability_multibody import (
+    TIME_DOMAIN_K_ENV,
+    MultibodyLoop,
+    confirm_multibody_in_time_domain,
+)
+from kinrefine.analysis.style import (
+    DOUBLE_COLUMN_WIDTH,
+    SINGLE_COLUMN_WIDTH,
+    paper_style,
+    save_figure,
+)
 from kinrefine.systems.files import atomic_write_bytes
 
 VARIANT_ROBOTS = {"a": ("panda", "lwr4"), "b": ("ur10",), "c": ("lwr4", "panda")}
@@ -129,18 +175,86 @@ def _variant_b_loop(size: int, quick: bool, loop: MultibodyLoop | None = None):
     )
     parameters = asdict(params)
     parameters["gains"] = asdict(params.gains)
+    report = {
+        "gain_name": "K_l",
+        "gain_unit": "m/N",
+        "parameters": parameters,
+        "k_env_grid": k_env.tolist(),
+        "gain_grid": gains.tolist(),
+        "spectral_radius": _nested(radii),
+        "spectral_radius_multibody": _nested(radii_multibody),
+        "critical_gain": {m: _finite_or_none(c) for m, c in curves.items()},
+        "eigenvalue_loci": loci,
+        "agreement": _agreement(curves, k_env, params, loop, quick),
+    }
+    if not quick:
+        report["time_domain_multibody"] = [
+            _time_domain_entry(confirm_multibody_in_time_domain(k, loop=loop))
+            for k in TIME_DOMAIN_K_ENV
+        ]
+        report["time_domain_station"] = [
+            _time_domain_entry(
+                confirm_multibody_in_time_domain(k, loop=loop, arm="station")
+            )
+            for k in STATION_K_ENV
+        ]
+    return {"normal_learning": report}
+
+
+STATION_K_ENV = (1e4,)
+"""k_env of the station-arm time-domain runs [N/m] (~1.2 ms per tick, five
+times the analysis diagram's: one stiffness)."""
+
+AGREEMENT_K_ENV = (1e2, 1e3, 1e4, 1e5, 1e6)
+"""Environment stiffnesses of the agreement table [N/m] (the decades)."""
+
+AGREEMENT_METHODS = ("analytic", "drake", "multibody", "closed_form")
+"""The methods of the agreement table: the reduced model's spectral radius,
+the reduced Drake diagram's AutoDiffXd Jacobian, the UR10 diagram's, and
+closed form (d).  ``drake`` is left out with ``--quick``."""
+
+
+def _agreement(curves, k_env, params, loop, quick):
+    """The agreement section of ``stability.json`` (module docstring)."""
+    methods = [m for m in AGREEMENT_METHODS if not (quick and m == "drake")]
+    decades = np.array(AGREEMENT_K_ENV)
+    at_decades = {}
+    for method in methods:
+        if method == "multibody":
+            values = [loop.critical_gain(float(k)) for k in decades]
+        else:
+            values = stability.critical_gain_curve(decades, params, method=method)
+        at_decades[method] = _finite_or_none(values)
+    analytic = curves["analytic"]
+    deviation = {
+        m: float(np.max(np.abs(curves[m] / analytic - 1.0)))
+        for m in methods
+        if m != "analytic"
+    }
     return {
-        "normal_learning": {
-            "gain_name": "K_l",
-            "gain_unit": "m/N",
-            "parameters": parameters,
-            "k_env_grid": k_env.tolist(),
-            "gain_grid": gains.tolist(),
-            "spectral_radius": _nested(radii),
-            "spectral_radius_multibody": _nested(radii_multibody),
-            "critical_gain": {m: _finite_or_none(c) for m, c in curves.items()},
-            "eigenvalue_loci": loci,
-        }
+        "reference": "analytic",
+        "k_env": decades.tolist(),
+        "critical_gain": at_decades,
+        "max_relative_deviation": deviation,
+    }
+
+
+def _time_domain_entry(result) -> dict:
+    """One k_env of ``time_domain_multibody`` (module docstring)."""
+    return {
+        "k_env": result.k_env,
+        "critical_gain": result.critical_gain,
+        "window": result.window,
+        "duration": result.duration,
+        "runs": [
+            {
+                **asdict(check),
+                "divergent": bool(check.divergent),
+                "t": run.t.tolist(),
+                "F": run.F.tolist(),
+            }
+            for check, run in zip(result.checks, result.runs)
+        ],
     }
 
 
@@ -309,6 +423,87 @@ def _plot_loci(name, loop, out: Path):
     return save_figure(figure, out / f"{name}_eigenvalue_loci")
 
 
+def _plot_time_domain(name, loop, out: Path):
+    import matplotlib.pyplot as plt
+
+    entries = loop["time_domain_multibody"]
+    columns = len(entries[0]["runs"])
+    figure, axes = plt.subplots(
+        len(entries),
+        columns,
+        figsize=(DOUBLE_COLUMN_WIDTH, 1.5 * len(entries) + 0.4),
+        sharex=True,
+        squeeze=False,
+    )
+    for row, entry in zip(axes, entries):
+        window = entry["window"]
+        for ax, run in zip(row, entry["runs"]):
+            t = np.array(run["t"])
+            ax.plot(t, run["F"], linewidth=0.7)
+            # The criterion's two windows: the second and the last.
+            ax.axvspan(window, 2.0 * window, color="0.85")
+            ax.axvspan(t[-1] - window, t[-1], color="0.85")
+            verdict = "divergent" if run["divergent"] else "bounded"
+            ax.set_title(
+                f"{entry['k_env']:.0e} N/m, {run['factor']:g} $K_l^*$: {verdict} "
+                f"(ratio {run['envelope_ratio']:.2f})",
+                fontsize="small",
+            )
+            ax.set_ylabel("F [N]")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    figure.suptitle(f"{name}: UR10 multibody loop in the time domain")
+    return save_figure(figure, out / f"{name}_time_domain")
+
+
+def _verdicts(runs) -> str:
+    return ", ".join(
+        f"{run['factor']:g}x: {run['envelope_ratio']:.2f} "
+        f"({'divergent' if run['divergent'] else 'bounded'})"
+        for run in runs
+    )
+
+
+def agreement_table(loop: dict) -> str:
+    """The agreement table of a variant (b) loop of ``stability.json``, as
+    Markdown: K_l* by each method at the decades, as ratios to the analytic
+    model's, and the multibody time-domain verdicts (envelope ratio at each
+    factor of K_l*) where they were run; the station arm's runs and the
+    largest deviation over the whole grid below it."""
+    agreement = loop["agreement"]
+    gains = agreement["critical_gain"]
+    others = [m for m in gains if m != "analytic"]
+    runs = {
+        entry["k_env"]: entry["runs"] for entry in loop.get("time_domain_multibody", [])
+    }
+    header = ["k_env [N/m]", "analytic K_l* [m/N]"]
+    header += [f"{m} / analytic" for m in others]
+    header.append("UR10 time domain: envelope ratio at factor (verdict)")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for i, k_env in enumerate(agreement["k_env"]):
+        reference = gains["analytic"][i]
+        cells = [f"{k_env:.0e}", f"{reference:.4g}"]
+        cells += [f"{gains[m][i] / reference:.4f}" for m in others]
+        cells.append(_verdicts(runs.get(k_env, [])) or "-")
+        lines.append("| " + " | ".join(cells) + " |")
+    for entry in loop.get("time_domain_station", []):
+        lines.append("")
+        lines.append(
+            f"station arm (differential IK, torque limits, wrist F/T) at "
+            f"{entry['k_env']:.0e} N/m: {_verdicts(entry['runs'])}"
+        )
+    size = len(loop["k_env_grid"])
+    deviations = ", ".join(
+        f"{m} {100.0 * v:.2f} %" for m, v in agreement["max_relative_deviation"].items()
+    )
+    lines.append("")
+    lines.append(
+        f"max |K_l* / analytic - 1| over the {size}-point grid: {deviations} "
+        "(criterion: 10 %)"
+    )
+    return "\n".join(lines)
+
+
 def write_stability_outputs(report: dict, out) -> list[Path]:
     """Write ``stability.json`` and the figures of ``report`` into ``out``."""
     out = Path(out)
@@ -320,6 +515,8 @@ def write_stability_outputs(report: dict, out) -> list[Path]:
             written += _plot_map(name, loop, out)
             written += _plot_curves(name, loop, out)
             written += _plot_loci(name, loop, out)
+            if "time_domain_multibody" in loop:
+                written += _plot_time_domain(name, loop, out)
     return written
 
 
@@ -340,12 +537,73 @@ def add_stability_parser(subparsers):
     )
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--quick", action="store_true", help="12 x 12 grids")
+    parser.add_argument(
+        "--scheduler-demo",
+        action="store_true",
+        help="variant b on the ur10 only: instead of the sweep, the gain "
+        "scheduler through a tenfold stiffening (scheduler.json and a figure)",
+    )
     parser.set_defaults(run=command_stability)
     return parser
 
 
+def scheduler_summary(report: dict) -> str:
+    """The three passes of ``scheduler.json`` as a Markdown table."""
+    header = (
+        "| gain | K_l soft / stiff [m/N] | after the jump | growth | "
+        "soft: settling [s], residual | stiff: settling [s] |"
+    )
+    lines = [header, "|---|---|---|---|---|---|"]
+    for policy, run in report["runs"].items():
+        if run["stopped_at"] is not None:
+            verdict = f"divergent (effort limit at {run['stopped_at']:.2f} s)"
+        else:
+            verdict = "divergent" if run["divergent"] else "stable"
+        growth = run["growth_after_jump"]
+        settle = run["soft_settling_time"]
+        stiff = run["stiff_settling_time"]
+        lines.append(
+            f"| {policy} | {run['K_l_soft']:.3g} / {run['K_l_stiff']:.3g} | "
+            f"{verdict} | {'-' if growth is None else f'{growth:.3g}'} | "
+            f"{'> part' if settle is None else f'{settle:.2f}'}, "
+            f"{run['soft_residual']:.3f} | "
+            f"{'-' if stiff is None else f'{stiff:.2f}'} |"
+        )
+    return "\n".join(lines)
+
+
+def command_scheduler_demo(args) -> int:
+    """``--scheduler-demo``: write scheduler.json and its figure."""
+    from kinrefine.analysis import scheduler_demo
+
+    if args.variant != "b" or args.robot not in (None, "ur10"):
+        print("kinrefine stability: --scheduler-demo is variant b on the ur10")
+        return 2
+    start = time.perf_counter()
+    report = scheduler_demo.scheduler_report(scheduler_demo.run_scheduler_demo())
+    report["seconds"] = time.perf_counter() - start
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(report, indent=1, allow_nan=True).replace("NaN", "null")
+    written = [atomic_write_bytes(out / "scheduler.json", text.encode())]
+    with paper_style():
+        written += scheduler_demo.plot_scheduler_demo(
+            report, out / "scheduler_stiffness_jump"
+        )
+    scenario = report["scenario"]
+    print(
+        f"k_env {scenario['k_before']:.3g} -> {scenario['k_after']:.3g} N/m "
+        f"at t = {scenario['t_jump']:g} s"
+    )
+    print(scheduler_summary(report))
+    print(f"{len(written)} files in {args.out} ({report['seconds']:.1f} s)")
+    return 0
+
+
 def command_stability(args) -> int:
     """Compute and write the report; 2 on a variant/robot mismatch."""
+    if getattr(args, "scheduler_demo", False):
+        return command_scheduler_demo(args)
     try:
         report = compute_stability_report(args.variant, args.robot, args.quick)
     except ValueError as error:
@@ -359,6 +617,8 @@ def command_stability(args) -> int:
             f"{np.nanmax(curve):.3g} .. {np.nanmin(curve):.3g} over "
             f"k_env {loop['k_env_grid'][0]:.0e} .. {loop['k_env_grid'][-1]:.0e} N/m"
         )
+        if "agreement" in loop:
+            print(agreement_table(loop))
     print(f"{len(written)} files in {args.out} ({report['seconds']:.1f} s)")
     return 0
 

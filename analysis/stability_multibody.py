@@ -31,8 +31,12 @@ Modelling decisions:
   Kp = wn^2, Kd = 2 wn (20 Hz): the stiff arm's own controller.  It is C++
   and converts to AutoDiffXd (checked: ``ToAutoDiffXd`` of the diagram
   works), so no TemplateSystem stand-in is needed.  Gravity is compensated
-  exactly (same model), so q_home with v = 0 is an equilibrium.  Torque
-  saturation is left out (the linearisation is at rest, far from it).
+  exactly (same model), so q_home with v = 0 is an equilibrium.  The
+  plant clamps the actuation at the URDF's effort limits (330, 330, 150,
+  54, 54, 54 N m; measured, the controller itself does not saturate): the
+  linearisation is at rest, far from them, but a divergent run in the time
+  domain ends in a limit cycle where the elbow's 150 N m binds (~150-300 N
+  along the normal).
 * **Cartesian -> joint map.** Drake's DifferentialInverseKinematicsIntegrator
   is double-only (it has no AutoDiffXd instantiation).  It is modelled at
   the operating point by its linearisation: its state is q_d of the last
@@ -60,9 +64,25 @@ The diagram's update is x_{k+1} = A(K_l) x_k near the operating point with
 A affine in K_l (K_l multiplies the learner's input only), so
 :class:`MultibodyLoop` takes A_0 = A(0) and E = A(1) - A(0) from two
 AutoDiffXd Jacobians per k_env and bisects the spectral radius of A_0 + K E
-for K_l* (:func:`critical_gain_multibody`).  The reduced model it is
+for K_l* (:meth:`MultibodyLoop.critical_gain`).  The reduced model it is
 compared with (:meth:`MultibodyLoop.reduced_params`) has k_robot =
 1 / (n^T C n), C the TCP compliance J_v M^-1 J_v^T / Kp, and omega_n = wn.
+
+Time domain (:func:`confirm_multibody_in_time_domain`): the float diagram
+simulated from the operating point with a forcing offset of 0.1 mm
+(:func:`simulate_multibody_loop`) at 0.8 and 1.2 times the K_l* of its own
+linearisation, judged by the reduced loop's envelope criterion
+(:func:`~kinrefine.analysis.stability.envelope_ratio`: max |F| over the
+last window against the second, one dominant period each, > 1 divergent)
+and compared with the dominant eigenvalue's rate.  At 1e2, 1e4 and 1e6
+N/m, half a decade of predicted change: ratios 0.24-0.26 at 0.8 K_l*
+(bounded) and 3.1-3.3 at 1.2 K_l* (divergent), rates within 1-8 % of the
+eigenvalues' (-0.21 and +0.18 /s: the loop is self-similar in rho K_l
+k_eff, so no stiffness diverges faster in units of K_l*).  With the UR10
+station's own stiff arm in place of the analysed chain (``arm="station"``,
+:data:`ARMS`: differential IK, torque saturation, wrist F/T sensor) at
+1e4 N/m: 0.25 and 3.30, against 0.25 and 3.29: the IK's linearisation and
+the ideal sensor are not what sets K_l*.
 """
 
 from __future__ import annotations
@@ -81,31 +101,43 @@ from pydrake.multibody.plant import (
     MultibodyPlant_,
 )
 from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
-from pydrake.systems.primitives import AffineSystem, ZeroOrderHold
+from pydrake.systems.primitives import (
+    AffineSystem,
+    ConstantVectorSource,
+    LogVectorOutput,
+    MatrixGain,
+    ZeroOrderHold,
+)
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from kinrefine.analysis.admittance_loop import (
     AdmittanceLoopParams,
     CdmpAxis,
     ForcingLearner,
+    LoopRun,
 )
 from kinrefine.analysis.stability import (
     _bisect,
     critical_gain,
     critical_gain_closed_form,
+    judge_run,
+    time_domain_plan,
 )
 from kinrefine.models.tools import add_tool
 from kinrefine.models.ur10 import add_ur10
 from kinrefine.systems.stiff_arm import (
     UR10_REFLECTED_INERTIA,
+    StiffArmParams,
     critically_damped_gains,
     make_controller_plant,
+    make_stiff_arm,
     natural_frequency,
     tcp_compliance,
 )
-from kinrefine.systems.validation import as_array, positive_finite
+from kinrefine.systems.validation import as_array, finite, positive_finite
 
 
 @dataclass(frozen=True)
@@ -162,10 +194,13 @@ def NormalSpringEnvironment_(T):
             F: force of the environment on the tool along n (1,) [N].
             x: penetration and its rate [x, x'] (2,) [m, m/s].
 
-        Numeric parameter: [k_env [N/m], c_env [N s/m]] (:meth:`SetContact`).
+        Numeric parameter: [k_env [N/m], c_env [N s/m]] (:meth:`SetContact`),
+        by default the constructor's ``k_env``, ``c_env`` (0: no contact).
         """
 
-        def _construct(self, plant, frame_E, p_WS, n_W, converter=None):
+        def _construct(
+            self, plant, frame_E, p_WS, n_W, k_env=0.0, c_env=0.0, converter=None
+        ):
             LeafSystem_[T].__init__(self, converter=converter)
             if isinstance(plant, MultibodyPlant_[T]):
                 self._plant = plant.Clone()
@@ -179,7 +214,10 @@ def NormalSpringEnvironment_(T):
             self._n_W = np.array(n_W, dtype=float)
             nx = self._plant.num_positions() + self._plant.num_velocities()
             self._state = self.DeclareVectorInputPort("state", nx)
-            self._contact = self.DeclareNumericParameter(BasicVector_[T]([0.0, 0.0]))
+            self._default_contact = (float(k_env), float(c_env))
+            self._contact = self.DeclareNumericParameter(
+                BasicVector_[T](list(self._default_contact))
+            )
             self.DeclareAbstractOutputPort(
                 "spatial_forces",
                 lambda: AbstractValue.Make([ExternallyAppliedSpatialForce_[T]()]),
@@ -195,6 +233,7 @@ def NormalSpringEnvironment_(T):
                 other._frame_E,
                 other._p_WS,
                 other._n_W,
+                *other._default_contact,
                 converter=converter,
             )
 
@@ -266,6 +305,7 @@ class MultibodyLoopHandles:
         q0: the operating point [rad].
         robot_stiffness: 1 / (n^T C n) at q0 [N/m].
         omega_n: the joint loop's natural frequency [rad/s].
+        force_logger: VectorLogSink of the environment's F, or None.
     """
 
     params: AdmittanceLoopParams
@@ -282,27 +322,33 @@ class MultibodyLoopHandles:
     q0: np.ndarray
     robot_stiffness: float
     omega_n: float
+    force_logger: object = None
 
 
-def make_multibody_admittance_loop(
+def add_multibody_admittance_loop(
+    builder: DiagramBuilder,
     params: AdmittanceLoopParams | None = None,
     options: MultibodyLoopOptions | None = None,
-):
-    """The loop of the module docstring around a UR10 plant.
+    *,
+    log_period: float | None = None,
+) -> MultibodyLoopHandles:
+    """Add the loop of the module docstring around a UR10 plant to ``builder``.
+
+    The environment's k_env and c_env are params' (the default value of its
+    numeric parameter; ``handles.environment.SetContact`` changes them in a
+    context).
 
     Args:
+        builder: where to add the systems (named as in the module docstring).
         params: CDMP, learner, sensor and contact (k_robot and omega_n are
             not used: the arm is the plant); defaults if None.
         options: the arm; defaults if None.
-
-    Returns:
-        (diagram, :class:`MultibodyLoopHandles`); the default context is the
-        operating point (q_home, at rest, on the surface, f = 0).
+        log_period: if given, log the environment's F at this period [s]
+            (simulation only; a logger adds a publish event, not state).
     """
     params = AdmittanceLoopParams() if params is None else params
     options = MultibodyLoopOptions() if options is None else options
     T = params.time_step
-    builder = DiagramBuilder()
     plant = builder.AddNamedSystem("plant", MultibodyPlant(T))
     robot = add_ur10(plant)
     tool = add_tool(plant, robot, options.tool_kind)
@@ -334,7 +380,10 @@ def make_multibody_admittance_loop(
     robot_stiffness = 1.0 / float(n_W @ compliance @ n_W)
 
     environment = builder.AddNamedSystem(
-        "environment", NormalSpringEnvironment(controller_plant, frame_E, p_WS, n_W)
+        "environment",
+        NormalSpringEnvironment(
+            controller_plant, frame_E, p_WS, n_W, params.k_env, params.c_env
+        ),
     )
     builder.Connect(plant.get_state_output_port(), environment.GetInputPort("state"))
     builder.Connect(
@@ -388,13 +437,14 @@ def make_multibody_admittance_loop(
         source = hold.get_output_port()
         holds.append(hold)
     builder.Connect(source, learner.GetInputPort("d"))
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    environment.SetContact(
-        environment.GetMyMutableContextFromRoot(context), params.k_env, params.c_env
-    )
-    diagram.SetDefaultContext(context)
-    return diagram, MultibodyLoopHandles(
+    force_logger = None
+    if log_period is not None:
+        force_logger = LogVectorOutput(
+            environment.GetOutputPort("F"),
+            builder,
+            publish_period=positive_finite("log_period", log_period),
+        )
+    return MultibodyLoopHandles(
         params=params,
         options=options,
         plant=plant,
@@ -409,7 +459,31 @@ def make_multibody_admittance_loop(
         q0=q0,
         robot_stiffness=robot_stiffness,
         omega_n=natural_frequency(options.bandwidth_hz),
+        force_logger=force_logger,
     )
+
+
+def make_multibody_admittance_loop(
+    params: AdmittanceLoopParams | None = None,
+    options: MultibodyLoopOptions | None = None,
+    *,
+    log_period: float | None = None,
+):
+    """The loop of the module docstring around a UR10 plant, as a Diagram.
+
+    Args:
+        params, options, log_period: as :func:`add_multibody_admittance_loop`.
+
+    Returns:
+        (diagram, :class:`MultibodyLoopHandles`); the default context is the
+        operating point (q_home, at rest, on the surface, f = 0) with
+        params' k_env and c_env.
+    """
+    builder = DiagramBuilder()
+    handles = add_multibody_admittance_loop(
+        builder, params, options, log_period=log_period
+    )
+    return builder.Build(), handles
 
 
 def diagram_state(context) -> np.ndarray:
@@ -604,4 +678,315 @@ def compare_with_reduced(
         closed_form=closed,
         robot_stiffness=loop.robot_stiffness,
         seconds=seconds,
+    )
+
+
+# ------------------------------------------------------- time domain
+TIME_DOMAIN_K_ENV = (1e2, 1e4, 1e6)
+"""Environment stiffnesses of the multibody time-domain check [N/m]: both
+ends and the middle of the sweep's 1e2-1e6 N/m."""
+
+DEFAULT_FORCING_OFFSET = 1e-4
+"""Initial forcing offset of :func:`simulate_multibody_loop`, as the path
+displacement f / (alpha_z beta_z) it commands [m]: 0.1 mm.  The runs stay
+far from the effort limits (25 N at most, at 1e6 N/m): measured at 1e4
+N/m and 1.2 K_l*, offsets of 1e-5 and 1e-3 m give the same envelope rate
+to 1e-5 up to 130 N; beyond ~150 N the elbow's limit binds."""
+
+
+ARMS = ("analysis", "station")
+"""The arms of :func:`simulate_multibody_loop`: ``analysis``, the diagram
+that is linearised (:func:`make_multibody_admittance_loop`); ``station``,
+the stiff arm of the UR10 station
+(:func:`~kinrefine.systems.stiff_arm.make_stiff_arm`: Drake's
+DifferentialInverseKinematicsIntegrator, the torque Saturation, the wrist
+F/T sensor with tool-load compensation, sampled plant output ports)."""
+
+
+@dataclass(frozen=True, eq=False)
+class StationLoopHandles:
+    """The systems of :func:`add_station_admittance_loop`.
+
+    Attributes:
+        params: the loop's parameters (k_env, c_env the environment's
+            defaults).
+        options: the arm's options.
+        plant: the UR10 plant (discrete, sampled output ports).
+        arm: the :class:`~kinrefine.systems.stiff_arm.StiffArmHandles`.
+        environment: :class:`NormalSpringEnvironment`.
+        cdmp: :class:`~kinrefine.analysis.admittance_loop.CdmpAxis`.
+        learner: :class:`~kinrefine.analysis.admittance_loop.ForcingLearner`.
+        normal_force: MatrixGain F_S -> the sensor's force along n (1,) [N],
+            the learner's input.
+        p_WS: E at q_0, on the surface (3,) [m].
+        n_W: the normal into the environment (3,).
+    """
+
+    params: AdmittanceLoopParams
+    options: MultibodyLoopOptions
+    plant: MultibodyPlant
+    arm: object
+    environment: object
+    cdmp: object
+    learner: object
+    normal_force: object
+    p_WS: np.ndarray
+    n_W: np.ndarray
+
+    @property
+    def controller(self):
+        """The arm's InverseDynamicsController (before its Saturation)."""
+        return self.arm.controller
+
+
+def add_station_admittance_loop(
+    builder: DiagramBuilder,
+    params: AdmittanceLoopParams | None = None,
+    options: MultibodyLoopOptions | None = None,
+) -> StationLoopHandles:
+    """The loop with the UR10 station's stiff arm (:data:`ARMS`).
+
+    CDMP and learner along the normal as in the analysis diagram; p_d is
+    sent as the pose p_WS + n p_d with E's orientation at q_0 held, and the
+    learner reads the wrist sensor's force along n (the load the tool
+    applies to the sensor, rotated to W with R_WS at q_0: the environment's
+    force on the tool plus the peg's inertial force) in place of the
+    analysis diagram's ideal sensor holds (the sensor samples at 1 kHz).
+    The default context is the operating point (q_home, at rest, E on the
+    surface, f = 0; the IK starts at the measured q).
+    """
+    params = AdmittanceLoopParams() if params is None else params
+    options = MultibodyLoopOptions() if options is None else options
+    T = params.time_step
+    plant = builder.AddNamedSystem("plant", MultibodyPlant(T))
+    robot = add_ur10(plant)
+    tool = add_tool(plant, robot, options.tool_kind)
+    plant.Finalize()
+    arm = make_stiff_arm(
+        builder,
+        plant,
+        robot,
+        tool,
+        StiffArmParams(
+            bandwidth_hz=options.bandwidth_hz,
+            reflected_inertia=options.reflected_inertia,
+        ),
+    )
+    controller_context = arm.controller_plant.CreateDefaultContext()
+    arm.controller_plant.SetPositions(controller_context, np.array(robot.q_home))
+    frame_E = arm.controller_tool.frame_E
+    X_WE = frame_E.CalcPoseInWorld(controller_context)
+    p_WS = X_WE.translation()
+    R_WS = arm.controller_tool.frame_S.CalcPoseInWorld(controller_context).rotation()
+    n_W = np.array(options.normal_W)
+    environment = builder.AddNamedSystem(
+        "environment",
+        NormalSpringEnvironment(
+            arm.controller_plant, frame_E, p_WS, n_W, params.k_env, params.c_env
+        ),
+    )
+    builder.Connect(plant.get_state_output_port(), environment.GetInputPort("state"))
+    builder.Connect(
+        environment.GetOutputPort("spatial_forces"),
+        plant.get_applied_spatial_force_input_port(),
+    )
+    cdmp = builder.AddNamedSystem("cdmp", CdmpAxis(params))
+    learner = builder.AddNamedSystem("learner", ForcingLearner(params))
+    p_WD = builder.AddNamedSystem(
+        "p_WD",
+        AffineSystem(
+            np.zeros((0, 0)),
+            np.zeros((0, 1)),
+            np.zeros(0),
+            np.zeros((3, 0)),
+            n_W[:, None],
+            p_WS,
+            0.0,
+        ),
+    )
+    quaternion_WD = builder.AddNamedSystem(
+        "quaternion_WD", ConstantVectorSource(X_WE.rotation().ToQuaternion().wxyz())
+    )
+    normal_force = builder.AddNamedSystem(
+        "normal_force",
+        MatrixGain(np.concatenate((np.zeros(3), n_W @ R_WS.matrix()))[None, :]),
+    )
+    builder.Connect(learner.GetOutputPort("f"), cdmp.GetInputPort("f"))
+    builder.Connect(cdmp.GetOutputPort("p_d"), p_WD.get_input_port())
+    builder.Connect(p_WD.get_output_port(), arm.p_WD_input())
+    builder.Connect(quaternion_WD.get_output_port(), arm.quaternion_WD_input())
+    builder.Connect(arm.F_S_output(), normal_force.get_input_port())
+    builder.Connect(normal_force.get_output_port(), learner.GetInputPort("d"))
+    return StationLoopHandles(
+        params=params,
+        options=options,
+        plant=plant,
+        arm=arm,
+        environment=environment,
+        cdmp=cdmp,
+        learner=learner,
+        normal_force=normal_force,
+        p_WS=p_WS,
+        n_W=n_W,
+    )
+
+
+def simulate_multibody_loop(
+    k_env: float,
+    K_l: float,
+    duration: float,
+    *,
+    params: AdmittanceLoopParams | None = None,
+    options: MultibodyLoopOptions | None = None,
+    forcing_offset: float = DEFAULT_FORCING_OFFSET,
+    log_period: float = 1e-2,
+    arm: str = "analysis",
+):
+    """Simulate the full nonlinear UR10 loop from a perturbed operating point.
+
+    The diagram of :func:`make_multibody_admittance_loop` (the UR10 plant,
+    its inverse-dynamics joint loop, the environment's kinematics: all
+    nonlinear; the IK's map is its linearisation at q_0, module docstring),
+    or with ``arm="station"`` the station's stiff arm in its place
+    (:data:`ARMS`: the IK, torque limits and wrist sensor of
+    ``ur10-assembly``), starts at the operating point (q_home, at rest, E on
+    the surface) with the learner's forcing f = alpha_z beta_z
+    ``forcing_offset`` instead of 0: a learned offset that commands the path
+    ``forcing_offset`` into the environment (eqs 1-2: a constant f moves the
+    CDMP's equilibrium by f / (alpha_z beta_z)).  The CDMP presses in, F
+    builds, eq (25) removes the offset again, through the loop whose
+    stability is in question.
+
+    Args:
+        k_env: environment stiffness [N/m].
+        K_l: learning gain [m/N].
+        duration: simulated time [s].
+        params, options: as :func:`make_multibody_admittance_loop`.
+        forcing_offset: the perturbation [m] (:data:`DEFAULT_FORCING_OFFSET`).
+        log_period: logging period of F [s].
+        arm: one of :data:`ARMS`.
+
+    Returns:
+        :class:`~kinrefine.analysis.admittance_loop.LoopRun` of the
+        environment's force on the tool.
+    """
+    params = AdmittanceLoopParams() if params is None else params
+    params = replace(params, k_env=finite("k_env", k_env))
+    options = MultibodyLoopOptions() if options is None else options
+    log_period = positive_finite("log_period", log_period)
+    if arm == "analysis":
+        diagram, handles = make_multibody_admittance_loop(
+            params, options, log_period=log_period
+        )
+        learner, logger = handles.learner, handles.force_logger
+    elif arm == "station":
+        builder = DiagramBuilder()
+        handles = add_station_admittance_loop(builder, params, options)
+        logger = LogVectorOutput(
+            handles.environment.GetOutputPort("F"), builder, publish_period=log_period
+        )
+        diagram, learner = builder.Build(), handles.learner
+    else:
+        raise ValueError(f"arm must be one of {', '.join(ARMS)}, got {arm!r}")
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    learner_context = learner.GetMyMutableContextFromRoot(context)
+    learner.SetGain(learner_context, finite("K_l", K_l))
+    gains = params.gains
+    learner_context.SetDiscreteState(
+        [gains.alpha_z * gains.beta_z * finite("forcing_offset", forcing_offset)]
+    )
+    simulator.AdvanceTo(positive_finite("duration", duration))
+    log = logger.FindLog(context)
+    return LoopRun(t=log.sample_times().copy(), F=log.data()[0].copy())
+
+
+@dataclass(frozen=True)
+class MultibodyTimeDomain:
+    """The time-domain check of the UR10 loop at one k_env.
+
+    Attributes:
+        k_env: environment stiffness [N/m].
+        critical_gain: K_l* of the loop's own linearisation
+            (:meth:`MultibodyLoop.critical_gain`) [m/N].
+        window: the criterion's window, one period of the dominant mode [s].
+        duration: simulated time of each run [s].
+        checks: one :class:`~kinrefine.analysis.stability.TimeDomainCheck`
+            per factor of K_l*.
+        runs: the simulated (t, F) of each check.
+    """
+
+    k_env: float
+    critical_gain: float
+    window: float
+    duration: float
+    checks: tuple
+    runs: tuple
+
+
+def confirm_multibody_in_time_domain(
+    k_env: float,
+    factors=(0.8, 1.2),
+    *,
+    loop: MultibodyLoop | None = None,
+    growth_decades: float = 0.5,
+    forcing_offset: float = DEFAULT_FORCING_OFFSET,
+    arm: str = "analysis",
+) -> MultibodyTimeDomain:
+    """Simulate the UR10 loop at factors of its K_l* and judge each run.
+
+    The divergence criterion is the reduced loop's
+    (:func:`~kinrefine.analysis.stability.envelope_ratio`): the maximum of
+    |F| over the last window against that over the second, one period of
+    the dominant mode each; a ratio > 1 is divergent.  The prediction is the
+    dominant eigenvalue of the AutoDiffXd Jacobian A_0 + K_l E of the same
+    diagram, and the duration lets the slowest predicted envelope change by
+    ``growth_decades`` decades between the windows
+    (:func:`~kinrefine.analysis.stability.time_domain_plan`).
+
+    Args:
+        k_env: environment stiffness [N/m], > 0.
+        factors: K_l / K_l* of the runs.
+        loop: the linearisation's :class:`MultibodyLoop` (built if None);
+            its params and options are those simulated.
+        growth_decades: decades of predicted envelope change [-].
+        forcing_offset: the perturbation of :func:`simulate_multibody_loop` [m].
+        arm: the arm simulated (:data:`ARMS`); the prediction is always the
+            analysis diagram's linearisation.
+    """
+    loop = MultibodyLoop() if loop is None else loop
+    k_env = positive_finite("k_env", k_env)
+    K_star = loop.critical_gain(k_env)
+    A0, E = loop.parts(k_env)
+    gains = [float(f) * K_star for f in factors]
+    dominant = []
+    for K_l in gains:
+        eigenvalues = np.linalg.eigvals(A0 + K_l * E)
+        dominant.append(eigenvalues[np.argmax(np.abs(eigenvalues))])
+    T = loop.params.time_step
+    window, duration = time_domain_plan(dominant, T, growth_decades)
+    checks, runs = [], []
+    for factor, K_l, z in zip(factors, gains, dominant):
+        run = simulate_multibody_loop(
+            k_env,
+            K_l,
+            duration,
+            params=loop.params,
+            options=loop.handles.options,
+            forcing_offset=forcing_offset,
+            arm=arm,
+        )
+        checks.append(
+            judge_run(
+                run.t, run.F, window, K_l=K_l, factor=factor, dominant=z, time_step=T
+            )
+        )
+        runs.append(run)
+    return MultibodyTimeDomain(
+        k_env=k_env,
+        critical_gain=K_star,
+        window=window,
+        duration=duration,
+        checks=tuple(checks),
+        runs=tuple(runs),
     )

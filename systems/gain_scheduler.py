@@ -48,6 +48,13 @@ K_l = margin x K_l*(k_env_hat, nu, rho).
 
 Scope: one axis (the normal, where the loop closes), the worst-case RLS
 gain rho (a reset at the start of the path), a linear contact.
+
+On the UR10 (:mod:`kinrefine.analysis.scheduler_demo`, ``kinrefine
+stability --scheduler-demo``): through a jump from 5e3 to 5e4 N/m the
+scheduled gain stays stable, the gain tuned for free guiding (0.1 K_l* at
+800 N/m) diverges into the elbow's effort limit within 2.1 s, and on the
+soft part the scheduled gain removes 90 % of the force in 2.7 s where the
+gain safe for the stiff part leaves 66 % after 6 s.
 """
 
 from __future__ import annotations

@@ -13,10 +13,14 @@ from kinrefine.analysis.admittance_loop import (
 )
 from kinrefine.analysis.stability import critical_gain
 from kinrefine.analysis.stability_multibody import (
+    DEFAULT_FORCING_OFFSET,
+    TIME_DOMAIN_K_ENV,
     MultibodyLoop,
     MultibodyLoopOptions,
     compare_with_reduced,
+    confirm_multibody_in_time_domain,
     diagram_state,
+    simulate_multibody_loop,
     stability_map_multibody,
 )
 
@@ -118,3 +122,62 @@ def test_free_space_and_a_stiffer_joint_loop():
         1.0, abs=0.02
     )
     assert diagram_state(dut.diagram.CreateDefaultContext()).size == 17
+
+
+@pytest.mark.parametrize("k_env", TIME_DOMAIN_K_ENV)
+def test_nonlinear_ur10_loop_is_bounded_below_and_diverges_above_critical(loop, k_env):
+    dut = confirm_multibody_in_time_domain(k_env, (0.8, 1.2), loop=loop)
+    bounded, divergent = dut.checks
+    # The default half decade of predicted envelope change between the
+    # windows: ratios exp(-0.21 s^-1 x 6.3 s) = 0.27 and 10^0.5 = 3.2
+    # predicted, 0.24-0.26 and 3.1-3.3 measured; the verdict needs only
+    # the side of 1, the bounds leave a factor 2 for the measurement.
+    assert not bounded.divergent and bounded.envelope_ratio < 0.5
+    assert divergent.divergent and divergent.envelope_ratio > 2.0
+    for check in dut.checks:
+        # The envelope's rate is the linearisation's dominant eigenvalue's:
+        # measured within 1-8 % (the window maxima carry the faster modes'
+        # remainder and the 10 ms log); 10 % as for the reduced loop.
+        assert check.observed_rate == pytest.approx(check.predicted_rate, rel=0.1)
+    # The simulated gains are those of the diagram's own K_l*, which is the
+    # reduced model's to 0.5 % (test above).
+    assert bounded.K_l == pytest.approx(0.8 * dut.critical_gain, rel=1e-12)
+    # One dominant period (CDMP, 4.8-5.1 rad/s at 1.2 K_l*) per window.
+    assert 1.2 < dut.window < 1.35
+
+
+def test_perturbation_presses_with_k_eff_times_the_offset(loop):
+    # Without learning the forcing offset is a path step of 0.1 mm: the arm
+    # settles where the robot and environment springs balance, with the
+    # force k_eff x offset (the series springs of the reduced model, k_robot
+    # from tcp_compliance).
+    k_env = 1e4
+    run = simulate_multibody_loop(k_env, 0.0, 3.0, params=loop.params)
+    k_eff = k_env * loop.robot_stiffness / (k_env + loop.robot_stiffness)
+    # F is the force on the tool: negative, pushing it out.  After 3 s the
+    # critically damped CDMP (4.8 rad/s) has (1 + w_c t) exp(-w_c t) = 8e-6
+    # of its step left; measured 1.1e-5 off k_eff x offset.
+    assert run.F[-1] == pytest.approx(-k_eff * DEFAULT_FORCING_OFFSET, rel=1e-4)
+
+
+def test_station_arm_confirms_the_analysis_diagram(loop):
+    # The stiff arm of ur10-assembly in place of the analysed chain: Drake's
+    # DifferentialInverseKinematicsIntegrator instead of the IK's
+    # linearisation, torque saturation, and the learner reading the wrist
+    # F/T sensor (tool load compensated, the peg's inertia in it).  A
+    # quarter decade only (two runs at ~1.2 ms per tick): predicted ratios
+    # 0.52 and 1.78, measured 0.47 and 1.82 (the analysis diagram's 0.466
+    # and 1.813: the two chains agree to 0.5 %).
+    dut = confirm_multibody_in_time_domain(
+        1e4, (0.8, 1.2), loop=loop, growth_decades=0.25, arm="station"
+    )
+    bounded, divergent = dut.checks
+    assert not bounded.divergent and bounded.envelope_ratio < 0.7
+    assert divergent.divergent and divergent.envelope_ratio > 1.4
+    # The growing envelope's rate is the linearisation's (3.8 % measured);
+    # the decaying one's second window still carries the faster modes'
+    # remainder over so short a run (16 % measured, 8 % over half a decade).
+    assert divergent.observed_rate == pytest.approx(divergent.predicted_rate, rel=0.1)
+    assert bounded.observed_rate == pytest.approx(bounded.predicted_rate, rel=0.25)
+    with pytest.raises(ValueError, match="arm must be one of"):
+        simulate_multibody_loop(1e4, 0.0, 0.1, arm="panda")
