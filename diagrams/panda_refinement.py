@@ -9,7 +9,8 @@ inserts the peg.
 The station (:func:`make_panda_station`): a MultibodyPlant (1 ms) and
 SceneGraph with the Panda (:func:`~kinrefine.models.panda.add_panda`), the
 square peg (:func:`~kinrefine.models.tools.add_tool`, kind ``peg``) welded
-to the flange through the wrist F/T sensor weld, and a square hole; the
+to the flange through the wrist F/T sensor weld, and the square hole
+(:func:`~kinrefine.models.environments.add_peg_hole`); the
 :class:`~kinrefine.systems.fs_impedance.FsImpedanceController` with the
 paper's Panda gains (3000 N/m tangential, 500 N/m normal and binormal;
 30 and 10 N m/rad, ImpedanceGains' defaults, as the rotational counterpart)
@@ -59,32 +60,102 @@ Decisions (where the paper and the brief leave a choice):
   so the robot stops before it presses hard, as a Panda's collision reflex
   does (libfranka's examples set 20 N Cartesian thresholds).  The impact
   of the blocked descent overshoots it (21-61 N measured at first contact).
-* **Displacement.** ``d_double_prime`` (eq 24) by default, not the paper's
-  d (eq 21): see :class:`PandaPihScenario` ``displacement`` for the
-  measurement.
-* **Velocity pass.** K_l = 0 and the normal-plane stiffness raised to the
-  tangential 3000 N/m (rotation 30 N m/rad), the Panda gains' maximum: the
-  peg is in the hole at the end of that pass, and a stiffer normal plane
-  would press it against the walls with any residual path error.
-* **Success of the final replay** (nu_cmd = 1, no operator): the actual
-  tip reaches ``insertion_depth`` below the entry within
-  ``depth_tolerance_m`` (2 mm: the hole's clearance is 1 mm, so a tip that
-  far down is in the hole, and the remaining depth is what the compliant
-  robot's tracking lag and the wall friction may hold back), and the force
-  guard did not trip (max contact force below the limit).
-* **Open: the final replay does not yet succeed.**  Measured: within one
-  leg the learner's weights overshoot the path the operator sees (the
-  same in an ideal robot-free loop with d = 0.6 (p_target - p_D), so it
-  is the learner, not the robot or the contact): after the first
-  backward leg at learning_fraction 0.8 the refined path at progress 0.8
-  lies 22 mm on the far side of the target while the live path was 7 mm
-  short of it (0.3: 2 mm past).  The overshoot wiggles the descent in x,
-  tilts t_p (up to 47 deg; the Frenet-Serret frame is held at its
-  progress-0.9 value in the end zone), and d'' in a tilted frame keeps
-  part of the push lead along the path (3 mm at 3000 N/m): the descent
-  sinks 10-30 mm.  At 0.3 the passes to 1.0 converge monotonically
-  (12.5 -> 5.6 -> 3.7 -> 2.6 -> 2.3 mm RMS) but the end stays 4-5 mm and
-  1-2 deg off, and the replay stops at the entry.
+* **Displacement.** The paper's d (eq 21) by default, by measurement (two
+  passes, augmented, noise seed 0; :class:`PandaPihScenario`
+  ``displacement``): against d'' (eq 24) it leaves the position RMS a
+  little higher (2.6 against 2.2 mm) and the end pose further off (5.2
+  against 2.8 mm, held by the walls in the replay either way) but the
+  orientation much closer (0.3 against 1.0 deg RMS), the guided passes
+  gentler (9.2 against 21.7 N in the second), and the refined descent no
+  deeper than 37 mm: with d'' it runs 8-16 mm ahead along the path in the
+  descent (d'' does not teach along the path, and the augmented error's
+  correction is not projected), and the operator's push and then the
+  replay itself take the tip down to the hole's bottom at 40 mm (21.7 N in
+  the second pass; 1.6 N in the replay) before it rises to its end depth.
+* **The hole** (:func:`~kinrefine.models.environments.add_peg_hole`): 30 mm
+  square peg, ``clearance_m`` 1 mm (hole side minus peg side, 0.5 mm per
+  side: a loose running fit for a 30 mm aluminium peg; the paper does not
+  give it), 40 mm deep, a 45 deg entry chamfer 5 mm wide, walls 40 mm
+  thick; each wall one convex prism (a right trapezoid extruded).  The
+  module used to build the chamfer from boxes; there the wall's top face
+  met the chamfer's lower edge, and a peg corner arriving 0.3 mm outside
+  the wall's line at the chamfer's foot was pushed up (contact normal
+  vertical, a ledge no real chamfer has), the guard tripped at 29 N.  The
+  convex walls have no such ledge (the same policy: 21 N, the rest of
+  that trip is the entry speed, below).
+* **Learner.** ``regressor="augmented"`` (Monopoli's augmented error,
+  :mod:`~kinrefine.systems.rls_learner`) with gamma 3 and kappa
+  (``learning_fraction``) 1, the point scenario's choice for variant a.
+  Measured against the previous default (filtered, kappa 0.8): that one
+  overshot within a leg and wiggled the descent, the replay stopped at the
+  entry; the augmented error with passes to 1.0 reaches 2.6 mm RMS after
+  the second pass (1.5-2.2 mm with d'').  kappa 0.8 gives the same to
+  0.1 mm and inserts the peg as well (1.8 N, with d''); see the numbers
+  below.
+* **Passes.** Two, each back to progress 0.3 and forward to the end (1.0).
+  The descent into the hole lies beyond progress 0.86, so a pass that
+  turns before the end never refines it: the former plan (turns at 0.85,
+  0.85, 0.97) left the end pose 16 mm off, and its replay went in only
+  because the chamfer and the walls held the peg against a policy 17 mm
+  beside the hole (50 N in the velocity pass).  A third pass does not
+  help (measured before the velocity pass's change below): position RMS
+  2.2 -> 3.6 mm, end 2.8 -> 7.5 mm with d''; 2.6 -> 3.7 mm, end 5.2 ->
+  8.1 mm with d; the error it adds is in the descent and at the end pose,
+  where the walls hold the peg and the two CDMPs' end poses overshoot to
+  either side of it (live D - E of +-10-12 mm at the turns).
+* **The operator slows down at the hole** (``guide_speed_profile``): in
+  every guided leg and in the velocity pass's withdrawal the hand's pace
+  falls from 0.15 progress/s before progress 0.75 to 0.05 beyond 0.82 (25
+  mm/s along the descent, whose path runs at about 0.5 m per unit
+  progress there), as a person handles a peg at a hole.  At 0.15 the
+  first pass drags the peg into the chamfer at 75 mm/s.
+* **Velocity pass.** K_l = 0 from its first leg (the withdrawal to 0) on;
+  the normal-plane stiffness is raised to the tangential 3000 N/m
+  (rotation 30 N m/rad), the Panda gains' maximum, only when the forward
+  leg starts, in free space.  Raised at the start of the withdrawal, with
+  the peg in the hole, the stiffer plane pulled the policy's residual
+  offset against the walls at once (43 N, against 13 N now).  The
+  operator teaches 0.04 progress/s beyond progress 0.85 (nu = 0.2, about
+  20 mm/s into the hole; ``velocity_profile``), as a person inserts a peg.
+  That is margin: the default refined policy also inserts at its own
+  speed (nu = 1, 50 mm/s at the entry) with at most 4.7 N (9.7 N with
+  d''; 2.4 N with the learned profile).  It matters for a policy whose
+  descent is off: a tip that meets the chamfer has to be moved sideways
+  within milliseconds against the arm's apparent mass (peak force about
+  v sqrt(k_contact m)); measured with a three-pass policy (kappa 1, d'')
+  whose descent slanted 13 deg: 17.7 N at nu = 1 (trips), 15.4 N at 0.5,
+  14.4 N at 0.3, for 0.3 mm of lateral error at the chamfer's foot.
+* **Success of the final replay** (nu_cmd = 1 with the learned speed
+  profile, K_l = 0, no operator): the actual tip reaches
+  ``insertion_depth`` below the entry within ``depth_tolerance_m`` (2 mm:
+  with 0.5 mm of clearance per side a tip that far down is in the hole,
+  and the remaining depth is what the compliant robot's tracking lag and
+  the wall friction may hold back), and the force guard did not trip (max
+  contact force below the limit).
+* **Measured** (defaults, ``kinrefine simulate panda-pih``): the first
+  attempt trips at progress 0.881 (42 N at the impact); position RMS 12.5
+  -> 6.0 -> 2.6 mm, orientation RMS 3.7 -> 1.9 -> 0.3 deg, end pose 17.0
+  -> 12.5 -> 5.2 mm; max contact force 30.6 N in the first pass (at its
+  first tick: the tail of the attempt's impact; the guided part stays
+  below 11 N) and 9.2 N in the second (the guard is off while the hand
+  holds the tool), 13.0 N in the velocity pass; the final replay inserts
+  the tip 32.3 mm deep (at most 36.9 mm on the way), 0.5 mm off the axis
+  (against a wall), at most 2.4 N, in 9.9 s (the policy's tau is 5 s).
+  Also inserted (other runs): noise seed 2 (2.9 N); a larger displacement
+  of the grasp, 12 mm and 6 deg (20 mm at the tip; 15.0 -> 3.1 mm RMS,
+  30.1 mm deep, 3.3 N); with d'' (2.3 N), its noise seed 1 (2.6 N), kappa
+  0.8 (1.8 N) and the larger displacement (9.3 N).
+  Simulated 74 s in 56-100 s of wall time (realtime factor 0.7-1.3 on the
+  shared 2-core machine).
+* **Open.** (1) Speed: realtime factor 0.7-1.3, against the >= 5x
+  wanted; per 1 ms tick the Python systems cost about 0.7 ms (cProfile of
+  a one-pass session: the operator's wrench computed twice per tick, once
+  for each output, 7.3 s of 30 s; the impedance controller 5.6 s; the
+  drive, sensor and point-wrench applier 3 s; the plant and SceneGraph in
+  C++ 8 s).  (2) More passes do not lower the error further (above).
+  (3) The end pose stays 5 mm off: the replay leans the peg against a
+  wall (0.5 mm off the axis, 2.6 N at 500 N/m), which a stricter success
+  criterion (a centred peg) would fail.
 * **Contact force** in the metrics: the sensor's force minus the hand's
   (the operator's wrench acts on the peg, so the sensor reads both); the
   peg's inertial load (< 0.5 N) stays in.
@@ -101,9 +172,14 @@ Decisions (where the paper and the brief leave a choice):
   ``end_orientation_error_rad`` (the policy's path against the intended
   path, :func:`~kinrefine.diagrams.point_refinement.policy_error`), and for
   passes ``max_force_N`` (contact), ``duration_s``, ``realtime_factor``.
-* ``velocity_pass``: ``duration_s``, ``max_force_N``, ``realtime_factor``.
-* ``final_replay``: ``depth_m``, ``max_force_N``, ``tripped``,
-  ``success``, ``duration_s``, ``realtime_factor``.
+* ``velocity_pass``: ``speed_profile_rms_relative_error``,
+  ``duration_s``, ``replay_duration_s`` (of the speed-profiled policy,
+  kinematic), ``max_force_N``, ``realtime_factor``.
+* ``final_replay``: ``depth_m`` (the actual tip below the entry at the
+  end), ``required_depth_m`` (insertion depth minus tolerance),
+  ``lateral_offset_m`` (the tip from the hole's axis), ``max_force_N``,
+  ``force_limit_N``, ``tripped``, ``success``, ``duration_s``,
+  ``realtime_factor``.
 * ``simulation``: simulated and wall time, realtime factor.
 """
 
@@ -118,12 +194,10 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
-from pydrake.geometry import AddContactMaterial, Box, ProximityProperties
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import (
     AddMultibodyPlantSceneGraph,
-    CoulombFriction,
     MultibodyPlant,
 )
 from pydrake.multibody.tree import FixedOffsetFrame
@@ -139,6 +213,7 @@ from kinrefine.diagrams.point_refinement import (
     write_metrics,
 )
 from kinrefine.models.demonstrations import peg_in_hole_approach
+from kinrefine.models.environments import add_peg_hole
 from kinrefine.models.panda import add_panda
 from kinrefine.models.tools import add_tool
 from kinrefine.systems.autonomous_drive import AutonomousDrive
@@ -181,7 +256,8 @@ class PandaPihScenario:
         insertion_depth_m: how deep the policy (designed grasp) inserts the
             tip below the hole's entry [m].
         hole_depth_m: depth of the hole to its bottom [m], > insertion.
-        clearance_m: hole side minus peg side [m] (0.5 mm per side).
+        clearance_m: hole side minus peg side [m] (1 mm: 0.5 mm per side,
+            module docstring, "The hole").
         chamfer_m: width of the 45 deg entry chamfer [m]; an unchamfered
             hole needs the tip within the 0.5 mm clearance before it enters.
         contact_stiffness: point-contact stiffness of the hole [N/m].
@@ -190,18 +266,36 @@ class PandaPihScenario:
         blend_start, blend_end: progress over which the intended path
             turns from the policy to the displaced-grasp path.
         passes: each pass a list of (target progress, speed [progress/s])
-            legs; the first leg starts where the robot stopped.
+            legs; the first leg starts where the robot stopped.  Two passes
+            to the end of the path (module docstring, "Passes").
+        guide_speed_profile: (progress, speed) knots [progress/s] of the
+            hand's pace in every guided leg and in the velocity pass's
+            withdrawal (``Leg.speed_profile``, replacing the legs' speed);
+            empty to use the legs' speeds.  Slow at the hole (module
+            docstring, "The operator slows down at the hole").
         velocity_profile: (progress, speed) knots of the velocity pass
-            [progress/s]; empty to skip it.
+            [progress/s]; empty to skip it.  Slow in the insertion (module
+            docstring, "Velocity pass").
         learning_fraction: kappa of :func:`displacement_gain`.
-        displacement: "d" (eq 21, the paper's variant a) or
-            "d_double_prime" (eq 24).  d'' is the default by argument, not
-            yet by measurement: in the guided descent the hole's contact
-            and the 3000 N/m tangent (the operator's push displaces E along
-            it by F / 3000 N/m) would teach d a shifted depth, which d''
-            removes; point_refinement measured d'' better for variant a in
-            free space (85 % against 70 % in three passes).  Not compared
-            on this scenario.
+        gamma: P = gamma I at each reset of the RLS (``RlsParams.gamma``).
+        regressor: the learner's regressor (``RlsParams.regressor``):
+            "augmented" by default (module docstring, "Learner").
+        end_dwell_s: the operator's dwell at the ends of the path
+            (``Leg.dwell``) for the legs that go to 0 or 1 [s].  0 by
+            default, by measurement: with 1 s the hand's press along the
+            path at the end (``dwell_push``, 5 N) pushes the peg to the
+            hole's bottom and d teaches that depth; after two passes the
+            position RMS is 5.9 mm (2.6 without), the end pose 12.7 mm
+            off (5.2), and the replay ends on the bottom (39.8 mm deep,
+            6.8 N; it still counts as inserted).
+        displacement: "d" (eq 21, the paper's variant a; the default) or
+            "d_double_prime" (eq 24).  d'' removes the displacement along
+            the tangent (the operator's push displaces E along it by
+            F / 3000 N/m), which d teaches as a shift along the path;
+            point_refinement measured d'' better for variant a in free
+            space (85 % against 70 % in three passes).  Here d is the
+            default by measurement (module docstring, "Displacement"); both
+            insert the peg (2.4 N with d, 2.3 N with d'').
         operator: the hand (as point_refinement's, turning within 0.003 of
             the ends).
         operator_feels_tangent: the hand pushes along the stack's t_p and
@@ -210,8 +304,9 @@ class PandaPihScenario:
             measurement: with four passes 0.3 -> 1.0 at learning_fraction
             0.3 it reached 2.8 mm position RMS against 2.3 mm with the
             chord, and at 0.8 it made the passes diverge (13 -> 14 mm); the
-            tilt of t_p it removes is not what limits this scenario (the
-            learner's overshoot is: module docstring, "Open").
+            tilt of t_p it removes was not what limited this scenario (the
+            filtered learner's overshoot was).  Measured with the filtered
+            regressor; not re-measured with the augmented one.
         phase_controller: eq (18)'s gains (k2 a fifth of the default, as in
             point_refinement: the corrective torque must not drive nu).
         max_session_time: simulated time limit of the session [s].
@@ -231,16 +326,21 @@ class PandaPihScenario:
     blend_end: float = 0.7
     passes: list = field(
         default_factory=lambda: [
-            [(0.3, 0.15), (0.85, 0.15)],
-            [(0.3, 0.15), (0.85, 0.15)],
-            [(0.3, 0.15), (0.97, 0.15)],
+            [(0.3, 0.15), (1.0, 0.15)],
+            [(0.3, 0.15), (1.0, 0.15)],
         ]
     )
-    velocity_profile: list = field(
-        default_factory=lambda: [(0.0, 0.15), (0.6, 0.25), (0.8, 0.1), (1.0, 0.1)]
+    guide_speed_profile: list = field(
+        default_factory=lambda: [(0.75, 0.15), (0.82, 0.05)]
     )
-    learning_fraction: float = 0.8
-    displacement: str = "d_double_prime"
+    velocity_profile: list = field(
+        default_factory=lambda: [(0.0, 0.15), (0.6, 0.25), (0.8, 0.1), (0.85, 0.04)]
+    )
+    learning_fraction: float = 1.0
+    gamma: float = 3.0
+    regressor: str = "augmented"
+    end_dwell_s: float = 0.0
+    displacement: str = "d"
     operator: OperatorParams = field(
         default_factory=lambda: OperatorParams(
             tolerance=0.003, patience=2.0, rotational_stiffness=30.0
@@ -293,83 +393,6 @@ def hole_pose(dmp: CartesianDmp, scenario: PandaPihScenario) -> RigidTransform:
     )
 
 
-def add_square_hole(
-    plant: MultibodyPlant,
-    X_WH: RigidTransform,
-    *,
-    side: float,
-    depth: float,
-    wall: float = 0.04,
-    chamfer: float = 0.0,
-    stiffness: float = 1e5,
-    dissipation: float = 5.0,
-    friction: float = 0.3,
-) -> None:
-    """A square blind hole of ``side`` and ``depth``: four walls, a bottom
-    and optionally a 45 deg entry chamfer ``chamfer`` wide.
-
-    Welded to the world; H at the entry's centre, z out of the hole.  The
-    geometry is boxes with compliant point contact.
-    """
-    properties = ProximityProperties()
-    AddContactMaterial(
-        dissipation=dissipation,
-        point_stiffness=stiffness,
-        friction=CoulombFriction(friction, friction),
-        properties=properties,
-    )
-    body = plant.world_body()
-    half = 0.5 * side
-    outer = side + 2.0 * wall
-    placements = [
-        (
-            RigidTransform([0.0, 0.0, -depth - 0.5 * wall]),
-            Box(outer, outer, wall),
-        )
-    ]
-    # Each side: the wall below the chamfer and the plate's top ring outside
-    # it; the sides overlap at the corners (walls run the outer length).
-    thickness = 0.01
-    for yaw in (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi):
-        R_yaw = RotationMatrix.MakeZRotation(yaw)
-        parts = [
-            (
-                RotationMatrix(),
-                [half + 0.5 * wall, 0.0, -0.5 * (depth + chamfer)],
-                Box(wall, outer, depth - chamfer),
-            )
-        ]
-        if chamfer > 0.0:
-            parts.append(
-                (
-                    RotationMatrix(),
-                    [half + chamfer + 0.5 * (wall - chamfer), 0.0, -0.5 * chamfer],
-                    Box(wall - chamfer, outer, chamfer),
-                )
-            )
-            # A slab whose upper face is the 45 deg chamfer from the entry's
-            # edge (depth ``chamfer``) out to the plate's top.
-            inward = 0.5 * thickness / math.sqrt(2.0)
-            parts.append(
-                (
-                    RotationMatrix.MakeYRotation(-0.25 * math.pi),
-                    [half + 0.5 * chamfer + inward, 0.0, -0.5 * chamfer - inward],
-                    Box(chamfer * math.sqrt(2.0), side + 2.0 * chamfer, thickness),
-                )
-            )
-        for R, p_HC, shape in parts:
-            placements.append(
-                (RigidTransform(R_yaw @ R, R_yaw @ np.asarray(p_HC)), shape)
-            )
-    colour = np.array([0.55, 0.4, 0.3, 1.0])
-    for i, (X_HC, shape) in enumerate(placements):
-        X_WC = X_WH @ X_HC
-        plant.RegisterCollisionGeometry(
-            body, X_WC, shape, f"hole_collision_{i}", properties
-        )
-        plant.RegisterVisualGeometry(body, X_WC, shape, f"hole_visual_{i}", colour)
-
-
 def intended_path(
     dmp: CartesianDmp, scenario: PandaPihScenario, X_EP: RigidTransform
 ) -> TargetPath:
@@ -404,16 +427,28 @@ def _angle_axis_quaternion(angle, axis):
     return Quaternion(math.cos(half), *(math.sin(half) * np.asarray(axis)))
 
 
+def _guide_profile(scenario: PandaPihScenario) -> list:
+    return [[float(a), float(b)] for a, b in scenario.guide_speed_profile]
+
+
 def _legs(scenario: PandaPihScenario):
     legs, pass_of_leg = [], []
     for index, legs_of_pass in enumerate(scenario.passes):
         for to, speed in legs_of_pass:
-            legs.append(Leg(to=float(to), speed=float(speed)))
+            dwell = scenario.end_dwell_s if to in (0.0, 1.0) else 0.0
+            legs.append(
+                Leg(
+                    to=float(to),
+                    speed=float(speed),
+                    speed_profile=_guide_profile(scenario),
+                    dwell=dwell,
+                )
+            )
             pass_of_leg.append(index)
     if scenario.velocity_profile:
         knots = [[float(a), float(b)] for a, b in scenario.velocity_profile]
         # Withdraw to the start first, inside the velocity pass (K_l = 0).
-        legs.append(Leg(to=0.0, speed=0.2))
+        legs.append(Leg(to=0.0, speed=0.2, speed_profile=_guide_profile(scenario)))
         pass_of_leg.append(-1)
         legs.append(Leg(to=1.0, speed=knots[0][1], speed_profile=knots))
         pass_of_leg.append(-1)
@@ -473,11 +508,13 @@ def make_panda_station(
         FixedOffsetFrame("panda_nominal_tcp", robot.flange_frame, X_FE)
     )
     X_WH = hole_pose(original, scenario)
-    add_square_hole(
+    add_peg_hole(
         plant,
-        X_WH,
-        side=0.03 + scenario.clearance_m,
+        X_WH=X_WH,
+        name="hole",
+        clearance=0.5 * scenario.clearance_m,
         depth=scenario.hole_depth_m,
+        wall_thickness=0.04,
         chamfer=scenario.chamfer_m,
         stiffness=scenario.contact_stiffness,
     )
@@ -496,7 +533,9 @@ def make_panda_station(
             dmp,
             phase_mode="wrench",
             displacement=scenario.displacement,
-            rls_params=RlsParams(K_l=tuple(K_l)),
+            rls_params=RlsParams(
+                K_l=tuple(K_l), gamma=scenario.gamma, regressor=scenario.regressor
+            ),
             phase_params=scenario.phase_controller,
             time_step=TIME_STEP,
             min_speed=FS_MIN_SPEED,
@@ -755,13 +794,27 @@ def run_panda_pih(scenario: PandaPihScenario | None = None) -> PandaPihResult:
         clock["pass_wall"] = now
 
     def velocity_pass():
+        # K_l = 0 from the withdrawal on; the normal plane stiffens only on
+        # the forward leg, in free space (module docstring, "Velocity pass").
         stack.SetGain(run.stack_context, np.zeros(6))
-        station.controller.SetStiffness(run.controller_context, VELOCITY_PASS_GAINS)
         clock["velocity_started"] = run.time
         clock["pass_wall"] = time.perf_counter()
 
+    forward_leg = len(station.pass_of_leg) - 1
+
+    def advance(dt):
+        run.simulator.AdvanceTo(run.time + dt)
+        if (
+            clock["velocity_started"] is not None
+            and not clock["stiffened"]
+            and run.leg() == forward_leg
+        ):
+            station.controller.SetStiffness(run.controller_context, VELOCITY_PASS_GAINS)
+            clock["stiffened"] = True
+
+    clock["stiffened"] = False
     run_pass_plan(
-        lambda dt: run.simulator.AdvanceTo(run.time + dt),
+        advance,
         run.leg,
         station.pass_of_leg,
         keep_going=lambda: run.time < session_end,
@@ -853,9 +906,11 @@ def replay_policy(
 ) -> tuple[dict, dict, np.ndarray]:
     """Execute ``policy`` at nu_cmd = 1 on a fresh station, without operator.
 
-    Returns the replay's metrics (``depth_m``, ``max_force_N``, ``tripped``,
-    ``success``, ``duration_s``, ``wall_s``, ``realtime_factor``), its logs
-    and the contact force at every logged sample [N].
+    Returns the replay's metrics (``depth_m``, ``required_depth_m``,
+    ``lateral_offset_m`` of the tip from the hole's axis at the end,
+    ``max_force_N``, ``force_limit_N``, ``tripped``, ``success``,
+    ``duration_s``, ``wall_s``, ``realtime_factor``), its logs and the
+    contact force at every logged sample [N].
     """
     quiet = dataclasses.replace(scenario, passes=[], velocity_profile=[])
     station = make_panda_station(policy, quiet, hole_for=hole_for)
@@ -865,18 +920,23 @@ def replay_policy(
     kinematics = _Kinematics(station)
     contact = kinematics.contact_force(logs)
     times = logs["nu"].sample_times()
-    depth = kinematics.depth_at(logs, outcome["end"])
+    p_HP = kinematics.tip_in_hole_at(logs, outcome["end"])
+    depth = float(-p_HP[2])
     max_force = _window_max(times, contact, outcome["start"], outcome["end"])
+    required_depth = scenario.insertion_depth_m - scenario.depth_tolerance_m
     success = (
         not outcome["tripped"]
-        and depth >= scenario.insertion_depth_m - scenario.depth_tolerance_m
+        and depth >= required_depth
         and max_force < scenario.force_limit_N
     )
     duration = outcome["end"] - outcome["start"]
     return (
         {
             "depth_m": depth,
+            "required_depth_m": required_depth,
+            "lateral_offset_m": float(np.linalg.norm(p_HP[:2])),
             "max_force_N": max_force,
+            "force_limit_N": scenario.force_limit_N,
             "tripped": outcome["tripped"],
             "success": bool(success),
             "duration_s": duration,
@@ -921,14 +981,17 @@ class _Kinematics:
         f_W = np.einsum("kij,jk->ki", R_WS, logs["F_S"].data()[3:6])
         return np.linalg.norm(f_W - logs["hand"].data()[3:6].T, axis=1)
 
-    def depth_at(self, logs, when: float) -> float:
-        """Depth of the actual tip below the hole's entry at time ``when`` [m]."""
+    def tip_in_hole_at(self, logs, when: float) -> np.ndarray:
+        """p_HP, the actual tip in the hole's frame H at time ``when`` [m]."""
         times = logs["q"].sample_times()
         k = int(np.clip(np.searchsorted(times, when), 0, times.size - 1))
         q = logs["q"].data()[:, k : k + 1]
         p_WP = self._poses(q)[1][0]
-        p_HP = self._station.X_WH.inverse() @ p_WP
-        return float(-p_HP[2])
+        return self._station.X_WH.inverse() @ p_WP
+
+    def depth_at(self, logs, when: float) -> float:
+        """Depth of the actual tip below the hole's entry at time ``when`` [m]."""
+        return float(-self.tip_in_hole_at(logs, when)[2])
 
 
 def _window_max(times, values, start, end) -> float:
@@ -1053,7 +1116,6 @@ __all__ = [
     "PandaPihResult",
     "PandaPihScenario",
     "PandaStation",
-    "add_square_hole",
     "grasp_displacement",
     "hole_pose",
     "intended_path",

@@ -1,12 +1,11 @@
-"""The Panda peg-in-hole session (``panda-pih``), shortened: no velocity pass.
+"""The Panda peg-in-hole session (``panda-pih``) on its defaults.
 
-One session (the failing attempt, three passes, the replay) takes about a
-minute of wall time at the measured realtime factor of 0.6-1.  The
-velocity pass no longer stalls (END_ZONE in systems/cdmp.py fixed the
-withdrawal from the end of the path; 16 s, measured once), but it is left
-out here to keep the module near a minute.  The final replay's success is
-not asserted: the refined policy does not yet insert the peg (the learner
-overshoots in the descent, see the issue report), so no test claims it.
+One full session: the failing attempt, the two correction passes, the
+velocity pass and the final replay of the refined policy with the learned
+speed profile (74 s simulated).  The module takes about 65-100 s of wall
+time on the shared 2-core machine (realtime factor 0.8-1.2, depending on
+the load).  The velocity pass stays in: the final insertion is asserted
+with the speed profile it teaches, as the scenario runs it.
 """
 
 import itertools
@@ -29,7 +28,7 @@ from kinrefine.systems.phase_controller import (
 
 @pytest.fixture(scope="module")
 def session():
-    return run_panda_pih(PandaPihScenario(velocity_profile=[], max_session_time=60.0))
+    return run_panda_pih(PandaPihScenario())
 
 
 def test_the_virtual_push_runs_the_policy_at_nu_cmd():
@@ -53,9 +52,11 @@ def test_the_displaced_grasp_moves_the_tip_by_17_mm():
 def test_before_refinement_the_insertion_fails(session):
     attempt = session.metrics["initial_attempt"]
     assert attempt["tripped"]
-    # The tip lands on the plate beside the hole: blocked at the entry
-    # (depth within 1 mm of 0, the contact's penetration) short of 30 mm.
-    assert abs(attempt["depth_m"]) < 1e-3
+    # The tip lands on the plate beside the hole: it stays at the entry,
+    # 30 mm short of the insertion depth; what depth there is is the
+    # contact's penetration under the stopping impact (0.97 mm measured,
+    # 42 N / 5e4 N/m = 0.84 mm at the peak), so 1.5 mm bounds it.
+    assert abs(attempt["depth_m"]) < 1.5e-3
     assert attempt["max_force_N"] >= 15.0
     # Measured 0.881: where the descent meets the plate.
     assert 0.85 < attempt["stop_progress"] < 0.92
@@ -63,14 +64,68 @@ def test_before_refinement_the_insertion_fails(session):
 
 def test_the_path_error_falls(session):
     passes = session.metrics["passes"]
-    assert len(passes) == 4
-    # Measured RMS 12.5 -> 9.7 -> 8.5 -> 7.3 mm: monotone, and the last at
-    # least 30 % below the first (41 % measured; 10 % margin).
+    assert len(passes) == 3
+    # Measured RMS 12.5 -> 6.0 -> 2.6 mm: monotone, and the last at least
+    # 70 % below the first (79 % measured).
     rms = [p["position_rms_m"] for p in passes]
     assert rms[0] == pytest.approx(12.5e-3, rel=0.02)
     assert all(b < a for a, b in itertools.pairwise(rms))
-    assert rms[-1] < 0.7 * rms[0]
-    assert passes[-1]["orientation_rms_rad"] < passes[0]["orientation_rms_rad"]
+    assert rms[-1] < 0.3 * rms[0]
+    # Orientation 3.7 -> 1.9 -> 0.3 deg RMS, end pose 17.0 -> 12.5 -> 5.2 mm
+    # (measured; the walls hold the rest of the end pose in the replay).
+    assert passes[-1]["orientation_rms_rad"] < 0.25 * passes[0]["orientation_rms_rad"]
+    assert passes[-1]["end_position_error_m"] < 0.4 * passes[0]["end_position_error_m"]
+
+
+def test_the_refined_insertion_succeeds(session):
+    replay = session.metrics["final_replay"]
+    scenario = PandaPihScenario()
+    assert replay["success"]
+    assert not replay["tripped"]
+    # Depth reached: 32.3 mm measured against the 30 mm the policy inserts
+    # the designed grasp's tip, within the 2 mm tolerance and above the
+    # hole's bottom (40 mm).
+    assert replay["required_depth_m"] == pytest.approx(0.028)
+    assert 0.028 <= replay["depth_m"] < scenario.hole_depth_m
+    # The tip is on the hole's axis to within the 0.5 mm per-side clearance
+    # (plus the contact's penetration): it is in the hole, not beside it.
+    assert replay["lateral_offset_m"] < 0.5e-3 + 0.3e-3
+    # The force stayed below the 15 N limit throughout: 2.4 N measured (the
+    # residual path error pressing the peg against a wall at 500 N/m); half
+    # the limit is the margin asserted.
+    assert replay["max_force_N"] < 0.5 * scenario.force_limit_N
+
+
+def test_the_replay_runs_the_learned_speed_profile(session):
+    final, refined = session.final_policy, session.refined_policy
+    # The refined policy carries no profile (w_nu = 1); the final one the
+    # velocity pass's: the operator's 0.04 progress/s in the insertion is
+    # nu = 0.04 tau = 0.2 (0.21 measured).
+    assert np.allclose(refined.speed_profile(np.array((0.5, 0.95))), 1.0)
+    assert final.speed_profile(np.array([0.95]))[0] == pytest.approx(0.2, rel=0.15)
+    velocity = session.metrics["velocity_pass"]
+    assert velocity["speed_profile_rms_relative_error"] < 0.1  # 0.044 measured
+    # The slow insertion stretches the replay beyond the policy's tau (5 s)
+    # to 9.9 s (9.4 s to 99.9 % of the path plus the 0.5 s settling).
+    replay = session.metrics["final_replay"]
+    assert replay["duration_s"] == pytest.approx(
+        velocity["replay_duration_s"] + 0.5, abs=0.1
+    )
+    assert replay["duration_s"] > 1.5 * final.tau
+
+
+def test_forces_per_pass_are_reported(session):
+    passes = session.metrics["passes"][1:]
+    # The guided passes press the peg into the chamfer and walls while the
+    # policy is still off; the guard is off while the operator holds the
+    # tool.  Measured 30.6 N in the first pass (its first tick, the tail of
+    # the attempt's impact) and 9.2 N in the second.  The velocity pass
+    # stiffens only in free space (13.0 N measured; 43 N when it stiffened
+    # with the peg in the hole).
+    assert all(0.0 < p["max_force_N"] < 60.0 for p in passes)
+    assert session.metrics["velocity_pass"]["max_force_N"] < 20.0
+    for entry in [*passes, session.metrics["final_replay"]]:
+        assert entry["duration_s"] > 0.0 and entry["realtime_factor"] > 0.0
 
 
 def test_nothing_is_nan(session):
