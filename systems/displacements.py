@@ -8,7 +8,15 @@ Three signals feed the weight update of eq (25), one per robot set-up
 * d', eq (22): the operator's wrench with its tangential parts removed, for a
   robot that is stiff in all directions and has a wrist F/T sensor (UR10);
 * d'', eq (24): d projected onto the normal plane, for a robot that is
-  compliant in all directions and has no F/T sensor (KUKA LWR 4).
+  compliant in all directions and has no F/T sensor (KUKA LWR 4);
+* d_normal (beyond the paper): d with its position part projected onto the
+  plane normal to t_p as in eq (24), its rotation part whole: variant (a)'s
+  default in the scenarios.  A robot that is stiff along t_p but not rigid
+  yields to the push that sets nu (eq 18): at the paper's 3000 N/m an 8 N
+  push displaces the tool 2.7 mm along the path, and eq (21) teaches that
+  as a shift of the position along the path which the orientation does not
+  share.  The operator pushes with a force only, so the rotation keeps all
+  of d_r (the rotation offsets eq (24) would drop along t_r are corrections).
 
 Conventions and decisions:
 
@@ -62,7 +70,7 @@ _SMALL_ANGLE = 1e-12
 _MIN_NORM_SQ = (1.0 - UNIT_QUATERNION_TOLERANCE) ** 2
 _MAX_NORM_SQ = (1.0 + UNIT_QUATERNION_TOLERANCE) ** 2
 
-VARIANTS = ("d", "d_prime", "d_double_prime")
+VARIANTS = ("d", "d_prime", "d_double_prime", "d_normal")
 """The ``variant`` names of :class:`Displacement`: eqs (21), (22), (24)."""
 
 
@@ -127,6 +135,11 @@ def _wrench_displacement(F_W, t_p, t_r):
 def _normal_plane_displacement(d, t_p, t_r):
     """Eq (24): [d_p normal to t_p; d_q normal to t_r] as 6 floats."""
     return (*_reject(d[0:3], t_p), *_reject(d[3:6], t_r))
+
+
+def _normal_position_displacement(d, t_p):
+    """d_normal: [d_p normal to t_p; d_q] as 6 floats (module docstring)."""
+    return (*_reject(d[0:3], t_p), *d[3:6])
 
 
 # ------------------------------------------------------- public functions
@@ -242,6 +255,7 @@ VARIANT_INPUTS = {
         "t_p",
         "t_r",
     ),
+    "d_normal": ("p_WT", "quaternion_WT", "p_WD", "quaternion_WD", "t_p"),
 }
 
 ZERO_DISPLACEMENT = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -262,10 +276,16 @@ def _variant_d_double_prime(u):
     return _normal_plane_displacement(_pose_displacement(p, q, p_d, q_d), t_p, t_r)
 
 
+def _variant_d_normal(u):
+    p, q, p_d, q_d, t_p = u
+    return _normal_position_displacement(_pose_displacement(p, q, p_d, q_d), t_p)
+
+
 VARIANT_CALCS = {
     "d": _variant_d,
     "d_prime": _variant_d_prime,
     "d_double_prime": _variant_d_double_prime,
+    "d_normal": _variant_d_normal,
 }
 
 

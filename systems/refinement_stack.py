@@ -100,7 +100,7 @@ class RefinementStack(LearnerGain, LeafSystem):
         name: RefinementStack
         input_ports:
         - F_T (phase mode wrench, or variant d_prime)
-        - p_WT (phase mode displacement, or variant d, d_double_prime)
+        - p_WT (phase mode displacement, or variant d, d_double_prime, d_normal)
         - quaternion_WT
         output_ports:
         - cdmp_state
@@ -137,7 +137,8 @@ class RefinementStack(LearnerGain, LeafSystem):
     Args:
         dmp: the policy to refine.
         phase_mode: "wrench" (eq 18) or "displacement" (eq 23).
-        displacement: "d", "d_prime" or "d_double_prime".
+        displacement: "d", "d_prime", "d_double_prime" or "d_normal"
+            (:mod:`~kinrefine.systems.displacements`).
         phase_params: :class:`PhaseControllerParams` (defaults if None).
         rls_params: :class:`RlsParams`.
         time_step: the control period [s].

@@ -56,7 +56,7 @@ from kinrefine.systems.rls_learner import RlsParams
 MODE_CODES = {"wrench": 0, "displacement": 1}
 """Phase modes (eq 18, eq 23) as the integers :func:`stack_tick` takes."""
 
-VARIANT_CODES = {"d": 0, "d_prime": 1, "d_double_prime": 2}
+VARIANT_CODES = {"d": 0, "d_prime": 1, "d_double_prime": 2, "d_normal": 3}
 """Displacement variants (eqs 21, 22, 24) as integers."""
 
 TICK_DONE = 0
@@ -731,7 +731,7 @@ def _reject(xx, xy, xz, t):
 
 @njit(cache=True)
 def displacement(variant, F_T, p_WT, q_WT, x, t_p, t_r, out):
-    """``VARIANT_CALCS[variant]`` (eqs 21, 22, 24) into ``out`` (6,)."""
+    """``VARIANT_CALCS[variant]`` (eqs 21, 22, 24; d_normal) into ``out`` (6,)."""
     if variant == 1:
         qw, qx, qy, qz = q_WT[0], q_WT[1], q_WT[2], q_WT[3]
         mx, my, mz = rotate(qw, qx, qy, qz, F_T[0], F_T[1], F_T[2])
@@ -740,8 +740,9 @@ def displacement(variant, F_T, p_WT, q_WT, x, t_p, t_r, out):
         out[3], out[4], out[5] = _reject(mx, my, mz, t_r)
         return
     pose_displacement(p_WT, q_WT, x, out)
-    if variant == 2:
+    if variant >= 2:
         out[0], out[1], out[2] = _reject(out[0], out[1], out[2], t_p)
+    if variant == 2:
         out[3], out[4], out[5] = _reject(out[3], out[4], out[5], t_r)
 
 

@@ -137,6 +137,13 @@ VARIANT_INPUTS = {
         "t_p": 3,
         "t_r": 3,
     },
+    "d_normal": {
+        "p_WT": 3,
+        "quaternion_WT": 4,
+        "p_WD": 3,
+        "quaternion_WD": 4,
+        "t_p": 3,
+    },
 }
 
 Q_WD = quat_exp([0.2, -0.1, 0.4])
@@ -185,6 +192,9 @@ def test_system_values_for_each_variant():
     assert fault == 0.0
     d, _ = _eval(Displacement("d_double_prime"), v)
     np.testing.assert_allclose(d, [0.0, -0.05, 0.0, 0.03, -0.05, 0.0], atol=ROUND_OFF)
+    # d_normal: the position part of d'', the rotation part of d.
+    d, _ = _eval(Displacement("d_normal"), v)
+    np.testing.assert_allclose(d, [0.0, -0.05, 0.0, 0.03, -0.05, 0.02], atol=ROUND_OFF)
     # d' from the tool wrench: rotated into W by the measured orientation.
     expected = wrench_displacement(
         wrench_in_world(v["F_T"], v["quaternion_WT"]), v["t_p"], v["t_r"]

@@ -6,6 +6,8 @@ most of the correction happens, and check that the loop is sound: the pass
 completes, the policy moves toward the target path, and nothing is NaN.
 """
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -29,12 +31,13 @@ def session(request):
     return request.param, _one_pass(request.param)
 
 
-# Measured after one forward pass (deterministic): RMS position error to the
-# target 9.26 -> 3.83 (a), 4.66 (b), 4.16 (c) mm.  The operator's hand
-# (800 N/m) against the tool's normal stiffness shows the learner only part
-# of the offset, and kappa = 0.5 absorbs part of that, which bounds what one
-# pass can do; the bounds sit about 10 % above the measurements.
-REMAINING_AFTER_ONE_PASS = {"a": 0.46, "b": 0.56, "c": 0.50}
+# Measured after one forward pass (deterministic, with the 3 s press at the
+# end): RMS position error to the target 9.26 -> 2.59 (a), 4.64 (b), 2.28 (c)
+# mm.  The operator's hand (800 N/m) against the tool's normal stiffness
+# shows the learner only part of the offset, which bounds what one pass can
+# do (and kappa = 0.5 of b and c absorbs half of that); the bounds sit about
+# 10 % above the measurements (0.28, 0.50, 0.25).
+REMAINING_AFTER_ONE_PASS = {"a": 0.31, "b": 0.55, "c": 0.27}
 
 
 def test_the_pass_completes(session):
@@ -119,51 +122,73 @@ def test_scenario_validation():
         PointScenario(displacement="e")
 
 
-@pytest.fixture(scope="module")
-def three_passes():
-    """Three passes of variant a with d'' instead of d (module docstring of
-    diagrams/point_refinement, PointScenario.displacement)."""
-    scenario = PointScenario(
-        variant="a",
-        displacement="d_double_prime",
-        learning_fraction=0.8,
-        velocity_profile=[],
-    )
-    return run_point_refinement(scenario, max_time=80.0)
+@functools.cache
+def _three_passes(variant):
+    """The default session of ``variant`` without the velocity pass: three
+    passes (the first turning at 0.6 and 0.3), a 3 s press at each end."""
+    scenario = PointScenario(variant=variant, velocity_profile=[])
+    return run_point_refinement(scenario, max_time=120.0)
 
 
-def test_variant_a_with_the_normal_plane_displacement_converges(three_passes):
-    """Measured 9.26 -> 2.50 -> 3.89 -> 2.09 mm RMS, the end pose 10 ->
-    3.73 mm."""
-    passes = three_passes.metrics["passes"]
+@pytest.fixture(scope="module", params=["a", "b", "c"])
+def three_passes(request):
+    return request.param, _three_passes(request.param)
+
+
+# Issue 3: three passes of variant (a) reduce the RMS position and
+# orientation errors and the end pose's error by at least 90 %.  Measured
+# (deterministic; remaining fraction of the initial 9.26 mm, 3.61 deg, 10 mm):
+#   a: 0.056, 0.047, 0.017
+#   b: 0.107, 0.362, 0.120   (stiff tool, d' of eq 22, filtered kappa = 0.5)
+#   c: 0.185, 0.280, 0.049   (compliant, d'' of eq 24 drops the rotation
+#                             along t_r, nu from eq 23)
+# For a the bound is the issue's; for b and c (which must "converge too")
+# the bounds sit about 15 % above the measurements.
+REMAINING_AFTER_THREE_PASSES = {
+    "a": (0.10, 0.10, 0.10),
+    "b": (0.125, 0.42, 0.14),
+    "c": (0.21, 0.32, 0.06),
+}
+
+
+def test_three_passes_converge(three_passes):
+    variant, result = three_passes
+    passes = result.metrics["passes"]
     assert len(passes) == 4
     before, after = passes[0], passes[-1]
-    # Deterministic; the bounds sit 30 % above the measurements (23 % and
-    # 37 % remaining).
-    assert after["position_rms_m"] < 0.29 * before["position_rms_m"]
-    assert after["end_position_error_m"] < 0.48 * before["end_position_error_m"]
+    bounds = REMAINING_AFTER_THREE_PASSES[variant]
+    keys = ("position_rms_m", "orientation_rms_rad", "end_position_error_m")
+    for key, bound in zip(keys, bounds, strict=True):
+        assert after[key] < bound * before[key], key
+    # The two CDMPs stay one path (issue 3: below 1 mm and 0.5 deg).
+    consistency = result.metrics["forward_reverse_consistency"]
+    assert consistency["position_max_m"] < 1e-3
+    assert consistency["orientation_max_rad"] < np.radians(0.5)
 
 
-def test_batch_regression_corrupts_the_path_with_phase_errors(three_passes):
+def test_batch_regression_corrupts_the_path_with_phase_errors():
     """The earlier method (ref [16]) on the same guidance: refit at each
     direction change from the poses stored at their phases.
 
-    Measured (RMS / max distance to the target): recursive 2.09 / 4.37 mm;
-    batch with the CDMP's own phase 2.81 / 7.36 mm, with +/-100 ms of timing
-    error between pose and phase 6.65 / 29.9 mm, with the phase recovered
-    from the pose (nearest point of the current path) 6.29 / 27.3 mm.  The
-    bounds are below those ratios (2x and 3x rather than 3x and 6-7x): the claim
-    is the ordering, robust to the run's details.
+    Measured on the default variant a session (RMS / max distance to the
+    target): recursive 0.52 / 1.90 mm; batch with the CDMP's own phase
+    0.87 / 2.94 mm, with +/-100 ms of timing error between pose and phase
+    2.33 / 11.4 mm, with the phase recovered from the pose (nearest point of
+    the current path) 1.24 / 5.13 mm.  The bounds sit below the ratios
+    (4.5x / 6.0x and 2.4x / 2.7x): the claim is the ordering, robust to the
+    run's details.
     """
+    three_passes = _three_passes("a")
     recursive = policy_error(three_passes.refined_policy, three_passes.target)
     exact = policy_error(batch_baseline(three_passes), three_passes.target)
     jittered = policy_error(batch_baseline(three_passes, 0.1), three_passes.target)
     projected = policy_error(
         batch_baseline(three_passes, phase_source="projection"), three_passes.target
     )
-    # With the exact phase the batch refit is as good as recursion (within
-    # 50 %): the data are the same.
-    assert exact["position_rms_m"] < 1.5 * recursive["position_rms_m"]
+    # With the exact phase the batch refit comes close to recursion (1.67x;
+    # the data are the same, but the refit at each turn weighs every stored
+    # pose alike, the recursion the latest most).
+    assert exact["position_rms_m"] < 2.0 * recursive["position_rms_m"]
     for corrupted in (jittered, projected):
         assert corrupted["position_rms_m"] > 2.0 * recursive["position_rms_m"]
-        assert corrupted["position_max_m"] > 3.0 * recursive["position_max_m"]
+        assert corrupted["position_max_m"] > 2.2 * recursive["position_max_m"]

@@ -21,6 +21,11 @@ from kinrefine.systems.rls_learner import RlsParams
 # ulps along: 1e-13 of the accelerations' scale after 15 s, 1e-16 relative
 # on positions.
 COMPILED_TOLERANCE = 1e-12
+# The Frenet-Serret frame normalises v x a (eq 32): where |v x a| is small
+# (the frame near its hold threshold, as at a turn) the normalisation
+# amplifies the ulps of v and a by |v| |a| / |v x a|.  Measured 1.09e-12 at
+# the turn at 0.6 of variant a (d_normal); checked at ten times the others'.
+COMPILED_FRAME_TOLERANCE = 1e-11
 
 # Forward past 0.6, back to 0.3, forward again: two direction changes (two
 # covariance resets and resynchronisations) inside a few seconds.
@@ -133,7 +138,8 @@ def test_numba_backend_matches_python(runs):
         a, b = python.logs[name].data(), compiled.logs[name].data()
         assert a.shape == b.shape, name
         scale = np.maximum(np.abs(a).max(axis=1, keepdims=True), 1.0)
-        assert np.all(np.abs(b - a) <= COMPILED_TOLERANCE * scale), name
+        tolerance = COMPILED_FRAME_TOLERANCE if name == "frame" else COMPILED_TOLERANCE
+        assert np.all(np.abs(b - a) <= tolerance * scale), name
     # The operator's legs and the turns are the same events, at the same ticks.
     np.testing.assert_array_equal(
         python.logs["leg"].data(), compiled.logs["leg"].data()

@@ -25,7 +25,13 @@ def test_shipped_files_are_the_point_variants():
 @pytest.mark.parametrize("variant", ["a", "b", "c"])
 def test_shipped_file_equals_builtin_default(variant):
     dut = load_scenario(shipped_scenarios()[f"point_{variant}"])
-    assert dut == PointScenario(variant=variant)
+    default = PointScenario(variant=variant)
+    # The files spell out the learner settings that the defaults leave to the
+    # variant (None); they must be the variant's.
+    learner = ("regressor", "learning_fraction", "gamma")
+    for name in learner:
+        assert getattr(dut, name) == default.learner_setting(name), name
+    assert dataclasses.replace(dut, **dict.fromkeys(learner)) == default
     assert scenario_kind(dut) == "point"
 
 
@@ -157,7 +163,7 @@ def test_copied_and_edited_file_runs_with_its_edits(tmp_path, capsys):
         "velocity_profile: [[0.0, 0.1], [0.5, 0.25], [1.0, 0.1]]": (
             "velocity_profile: []"
         ),
-        "learning_fraction: 0.5 ": "learning_fraction: 0.0 ",
+        "learning_fraction: 1.0 ": "learning_fraction: 0.0 ",
         "k1: 0.1 ": "k1: 0.15",
     }
     for old, new in edits.items():
@@ -173,9 +179,10 @@ def test_copied_and_edited_file_runs_with_its_edits(tmp_path, capsys):
     assert metrics["scenario"]["phase_controller"]["k1"] == 0.15
     assert len(metrics["passes"]) == 2
     assert "velocity_pass" not in metrics
-    # One leg of 1.0 progress at 0.3 /s (3.3 s) and the robot's lag behind
-    # the hand, within the operator's 4 s patience at the end.
-    assert 3.3 < metrics["simulation"]["simulated_time_s"] < 9.0
+    # One leg of 1.0 progress at 0.3 /s (3.3 s), the 3 s press at the end
+    # and the robot's lag behind the hand, within the operator's 4 s
+    # patience at the end.
+    assert 6.3 < metrics["simulation"]["simulated_time_s"] < 12.0
     # K_l = 0: the learner leaves the weights as they were, to rounding.
     before, after = metrics["passes"]
     assert after["position_rms_m"] == pytest.approx(before["position_rms_m"], rel=1e-9)

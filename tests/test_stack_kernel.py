@@ -152,6 +152,7 @@ def test_displacements_are_exact(rng):
             "d": pose,
             "d_prime": [F_T.tolist(), q_WT.tolist(), t_p, t_r],
             "d_double_prime": [*pose, t_p, t_r],
+            "d_normal": [*pose, t_p],
         }
         for name, code in sk.VARIANT_CODES.items():
             sk.displacement(code, F_T, p_WT, q_WT, x, t_p, t_r, out)

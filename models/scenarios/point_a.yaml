@@ -8,7 +8,8 @@
 # out-of-range value stops the run with a message naming the key.
 point:
   # Variant of Section III: a = stiff tangent, compliant normal plane, d of
-  # eq (21), nu from the wrench (eq 18), as the paper's Panda.
+  # eq (21) (here d_normal, its position part normal to the path), nu from
+  # the wrench (eq 18), as the paper's Panda.
   variant: a
   num_kernels: 30                # N, Gaussian kernels of the CDMP (>= 2)
   # The operator's intended path: the policy displaced over its middle
@@ -26,11 +27,17 @@ point:
   # Velocity pass (K_l = 0, stiff normal plane): [progress, speed] knots of
   # the operator's pace [progress/s]; [] skips the pass.
   velocity_profile: [[0.0, 0.1], [0.5, 0.25], [1.0, 0.1]]
-  learning_fraction: 0.5         # kappa, fraction absorbed per update, [0, 1]
-  gamma: 1.0                     # P reset value (> 0)
+  # The learner (null keeps the variant's, the values shown here):
+  # regressor kernel (eq 25 as written), filtered, or augmented (filtered
+  # with the augmented error; not with d_prime).
+  regressor: augmented
+  learning_fraction: 1.0         # kappa, fraction absorbed per update, [0, 1]
+  gamma: 3.0                     # P reset value (> 0)
   forgetting: 1.0                # lambda, in (0, 1]
-  # Displacement override: d, d_prime, d_double_prime (eqs 21, 22, 24);
-  # null keeps the variant's.
+  end_dwell_s: 3.0               # the operator presses at each end before turning [s]
+  # Displacement override: d, d_prime, d_double_prime (eqs 21, 22, 24) or
+  # d_normal (eq 21 with its position part normal to t_p); null keeps the
+  # variant's (a: d_normal, b: d_prime, c: d_double_prime).
   displacement: null
   # Frenet-Serret stiffness along (t, n, b); null keeps the variant's
   # (a: [3000, 500, 500] N/m and [30, 10, 10] N m/rad).

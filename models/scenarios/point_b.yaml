@@ -26,11 +26,17 @@ point:
   # Velocity pass (K_l = 0, stiff normal plane): [progress, speed] knots of
   # the operator's pace [progress/s]; [] skips the pass.
   velocity_profile: [[0.0, 0.1], [0.5, 0.25], [1.0, 0.1]]
+  # The learner (null keeps the variant's, the values shown here):
+  # regressor kernel (eq 25 as written), filtered, or augmented (filtered
+  # with the augmented error; not with d_prime).
+  regressor: filtered
   learning_fraction: 0.5         # kappa, fraction absorbed per update, [0, 1]
   gamma: 1.0                     # P reset value (> 0)
   forgetting: 1.0                # lambda, in (0, 1]
-  # Displacement override: d, d_prime, d_double_prime (eqs 21, 22, 24);
-  # null keeps the variant's.
+  end_dwell_s: 3.0               # the operator presses at each end before turning [s]
+  # Displacement override: d, d_prime, d_double_prime (eqs 21, 22, 24) or
+  # d_normal (eq 21 with its position part normal to t_p); null keeps the
+  # variant's (a: d_normal, b: d_prime, c: d_double_prime).
   displacement: null
   # Frenet-Serret stiffness along (t, n, b); null keeps the variant's
   # (b: [20000, 20000, 20000] N/m and [300, 300, 300] N m/rad).
