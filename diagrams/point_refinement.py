@@ -101,22 +101,26 @@ VARIANTS = {
         "phase": "wrench",
         "gains": ImpedanceGains((3000.0, 500.0, 500.0), (30.0, 10.0, 10.0)),
         "learner": {"regressor": "augmented", "learning_fraction": 1.0, "gamma": 3.0},
+        "operator_feels_tangent": True,
     },
     "b": {
         "displacement": "d_prime",
         "phase": "wrench",
         "gains": ImpedanceGains((20000.0, 20000.0, 20000.0), (300.0, 300.0, 300.0)),
         "learner": {"regressor": "filtered", "learning_fraction": 0.5, "gamma": 1.0},
+        "operator_feels_tangent": False,
     },
     "c": {
         "displacement": "d_double_prime",
         "phase": "displacement",
         "gains": ImpedanceGains((500.0, 500.0, 500.0), (50.0, 50.0, 50.0)),
         "learner": {"regressor": "filtered", "learning_fraction": 0.5, "gamma": 1.0},
+        "operator_feels_tangent": True,
     },
 }
 """Per variant: displacement (eqs 21/22/24, or d_normal: eq 21 with its
-position part normal to t_p), nu law, FS stiffness, the learner's defaults."""
+position part normal to t_p), nu law, FS stiffness, the learner's defaults,
+whether the operator pushes along the felt t_p (PointScenario)."""
 
 DISPLACEMENTS = ("d", "d_prime", "d_double_prime", "d_normal")
 """Displacements a scenario may choose (:mod:`kinrefine.systems.displacements`)."""
@@ -196,6 +200,21 @@ class PointScenario:
             there) before turning: the end pose is set by the last few per
             cent of the path, which a turn at 0.02 short of the end never
             visits (end error 8.8 -> 5.6 mm after one pass of variant a).
+        operator_feels_tangent: the hand pushes along the stack's t_p and
+            pulls across it (:class:`~kinrefine.systems.human_operator.
+            HumanOperator` ``feel_tangent``) instead of along the intended
+            path's chord; None keeps the variant's (a and c: True, b:
+            False).  Where the path stops between two straight stretches
+            (progress 0.72 of the bundled approach, above the hole), the
+            frame holds the approach's tangent while the chord already
+            points down: in variant c, whose nu is the displacement along
+            t_p (eq 23), a push along the chord there stalls the phase (nu
+            0.25 at 0.74, then 1.13 at 0.8), and the taught speed profile
+            is 15-18 % RMS off the operator's; along the felt tangent, 3 %.
+            Variant a: 95/95/97 % in three passes and 2.2 % (94/95/98 % and
+            2.6 % with the chord).  Variant b, stiff in every direction
+            with nothing to feel, keeps the chord (with the felt tangent
+            87/63/82 % against 89/64/88 %).
         phase_controller: gains of eqs (18) and (23).  The rotational gains
             are a fifth of the controller's defaults: the hand's torque that
             turns the tool toward the target orientation (about 1 N m for a
@@ -224,6 +243,7 @@ class PointScenario:
     regressor: str | None = None
     end_dwell_s: float = 3.0
     displacement: str | None = None
+    operator_feels_tangent: bool | None = None
     translational_stiffness: list[float] | None = None
     rotational_stiffness: list[float] | None = None
     tool_mass_kg: float = 3.0
@@ -322,6 +342,12 @@ class PointScenario:
                     f"{name} progress must be greater than the previous knot's, "
                     f"got {knot!r} after {knots[k - 1]!r}"
                 )
+
+    def feels_tangent(self) -> bool:
+        """Whether the operator pushes along the felt t_p (set or the variant's)."""
+        if self.operator_feels_tangent is None:
+            return VARIANTS[self.variant]["operator_feels_tangent"]
+        return bool(self.operator_feels_tangent)
 
     def displacement_variant(self) -> str:
         """The displacement the learner uses: the override or the variant's."""
@@ -511,7 +537,13 @@ def make_point_diagram(
     target, _ = target_path_for(dmp, scenario)
     legs, pass_of_leg = _legs(scenario)
     operator = builder.AddSystem(
-        HumanOperator(target, legs, scenario.operator, time_step=TIME_STEP)
+        HumanOperator(
+            target,
+            legs,
+            scenario.operator,
+            time_step=TIME_STEP,
+            feel_tangent=scenario.feels_tangent(),
+        )
     )
     if scenario.variant == "b":
         K_l = wrench_gain(

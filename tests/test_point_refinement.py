@@ -32,12 +32,13 @@ def session(request):
 
 
 # Measured after one forward pass (deterministic, with the 3 s press at the
-# end): RMS position error to the target 9.26 -> 2.59 (a), 4.64 (b), 2.28 (c)
-# mm.  The operator's hand (800 N/m) against the tool's normal stiffness
-# shows the learner only part of the offset, which bounds what one pass can
-# do (and kappa = 0.5 of b and c absorbs half of that); the bounds sit about
-# 10 % above the measurements (0.28, 0.50, 0.25).
-REMAINING_AFTER_ONE_PASS = {"a": 0.31, "b": 0.55, "c": 0.27}
+# end; the operator pushes along the felt tangent in a and c): RMS position
+# error to the target 9.26 -> 2.64 (a), 4.64 (b), 2.88 (c) mm.  The
+# operator's hand (800 N/m) against the tool's normal stiffness shows the
+# learner only part of the offset, which bounds what one pass can do (and
+# kappa = 0.5 of b and c absorbs half of that); the bounds sit about 10 %
+# above the measurements (0.285, 0.50, 0.31).
+REMAINING_AFTER_ONE_PASS = {"a": 0.32, "b": 0.55, "c": 0.34}
 
 
 def test_the_pass_completes(session):
@@ -74,15 +75,15 @@ def test_operator_effort_is_human(session):
     assert 1.0 < effort < 30.0
 
 
-@pytest.fixture(scope="module")
-def velocity_pass():
+@pytest.fixture(scope="module", params=["a", "b", "c"])
+def velocity_pass(request):
     # The velocity pass comes last, once the path is right (Section III):
     # here the target path is the policy's own, so the hand only sets the
     # pace.  (On an unrefined path the hand's torque toward a 10 deg offset
     # drives nu through k2 M . t_r as well, and the taught profile is off by
     # 38 % RMS.)
     scenario = PointScenario(
-        variant="a",
+        variant=request.param,
         passes=[],
         offset_middle_m=0.0,
         offset_middle_deg=0.0,
@@ -96,13 +97,15 @@ def test_velocity_pass_teaches_the_speed_profile(velocity_pass):
     metrics = result.metrics["velocity_pass"]
     # Issue requirement: the replay (nu_cmd = 1, no operator) follows the
     # operator's target speed profile within 10 % RMS over progress
-    # [0.1, 0.9] (measured 2.7 %).
+    # [0.1, 0.9] (measured 2.1 % (a), 4.4 % (b), 4.8 % (c)).
     assert metrics["speed_profile_rms_relative_error"] < 0.10
-    # The profile is learned, not the demonstrated one: the operator's target
-    # (0.1 -> 0.25 -> 0.1 progress/s) is nu = 0.5 -> 1.25 -> 0.5.
+    # The profile is learned, not the demonstrated one (nu = 1): the
+    # operator's target (0.1 -> 0.25 -> 0.1 progress/s) is nu = 0.8, 1.25,
+    # 0.8 at progress 0.2, 0.5, 0.8 (measured at most 0.81, at least 1.17,
+    # at most 0.91).
     profile = result.final_policy.speed_profile(np.array([0.2, 0.5, 0.8]))
     assert profile[1] > 1.1
-    assert profile[0] < 0.9 and profile[2] < 0.9
+    assert profile[0] < 0.95 and profile[2] < 0.95
     # The replay without the operator reaches the end of the path.
     assert metrics["replay_duration_s"] is not None
 
@@ -138,16 +141,16 @@ def three_passes(request):
 # Issue 3: three passes of variant (a) reduce the RMS position and
 # orientation errors and the end pose's error by at least 90 %.  Measured
 # (deterministic; remaining fraction of the initial 9.26 mm, 3.61 deg, 10 mm):
-#   a: 0.056, 0.047, 0.017
+#   a: 0.048, 0.049, 0.030
 #   b: 0.107, 0.362, 0.120   (stiff tool, d' of eq 22, filtered kappa = 0.5)
-#   c: 0.185, 0.280, 0.049   (compliant, d'' of eq 24 drops the rotation
+#   c: 0.157, 0.270, 0.033   (compliant, d'' of eq 24 drops the rotation
 #                             along t_r, nu from eq 23)
 # For a the bound is the issue's; for b and c (which must "converge too")
 # the bounds sit about 15 % above the measurements.
 REMAINING_AFTER_THREE_PASSES = {
     "a": (0.10, 0.10, 0.10),
     "b": (0.125, 0.42, 0.14),
-    "c": (0.21, 0.32, 0.06),
+    "c": (0.18, 0.31, 0.04),
 }
 
 
@@ -171,11 +174,11 @@ def test_batch_regression_corrupts_the_path_with_phase_errors():
     direction change from the poses stored at their phases.
 
     Measured on the default variant a session (RMS / max distance to the
-    target): recursive 0.52 / 1.90 mm; batch with the CDMP's own phase
-    0.87 / 2.94 mm, with +/-100 ms of timing error between pose and phase
-    2.33 / 11.4 mm, with the phase recovered from the pose (nearest point of
-    the current path) 1.24 / 5.13 mm.  The bounds sit below the ratios
-    (4.5x / 6.0x and 2.4x / 2.7x): the claim is the ordering, robust to the
+    target): recursive 0.45 / 1.74 mm; batch with the CDMP's own phase
+    0.77 / 2.33 mm, with +/-100 ms of timing error between pose and phase
+    8.07 / 41.1 mm, with the phase recovered from the pose (nearest point of
+    the current path) 16.2 / 109 mm.  The bounds sit far below the ratios
+    (18x / 24x and 36x / 62x): the claim is the ordering, robust to the
     run's details.
     """
     three_passes = _three_passes("a")
@@ -185,7 +188,7 @@ def test_batch_regression_corrupts_the_path_with_phase_errors():
     projected = policy_error(
         batch_baseline(three_passes, phase_source="projection"), three_passes.target
     )
-    # With the exact phase the batch refit comes close to recursion (1.67x;
+    # With the exact phase the batch refit comes close to recursion (1.71x;
     # the data are the same, but the refit at each turn weighs every stored
     # pose alike, the recursion the latest most).
     assert exact["position_rms_m"] < 2.0 * recursive["position_rms_m"]

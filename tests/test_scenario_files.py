@@ -31,7 +31,9 @@ def test_shipped_file_equals_builtin_default(variant):
     learner = ("regressor", "learning_fraction", "gamma")
     for name in learner:
         assert getattr(dut, name) == default.learner_setting(name), name
-    assert dataclasses.replace(dut, **dict.fromkeys(learner)) == default
+    assert dut.operator_feels_tangent == default.feels_tangent()
+    unset = dict.fromkeys((*learner, "operator_feels_tangent"))
+    assert dataclasses.replace(dut, **unset) == default
     assert scenario_kind(dut) == "point"
 
 

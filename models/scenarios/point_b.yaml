@@ -44,6 +44,10 @@ point:
   rotational_stiffness: null     # [N m/rad]
   tool_mass_kg: 3.0              # the end effector's apparent mass [kg]
   tool_rotational_inertia_kg_m2: 0.05  # isotropic [kg m^2]
+  # The operator pushes along the robot's felt tangent t_p (true) or along
+  # the intended path's chord (false); null keeps the variant's
+  # (a, c: true; b: false).
+  operator_feels_tangent: false
   # The simulated operator's hand (kinrefine.systems.human_operator.OperatorParams).
   operator:
     translational_stiffness: 800.0   # [N/m]
