@@ -47,7 +47,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from kinrefine.systems.cdmp import IDX, STATE_SIZE, CartesianDmp, StepWeights
 from kinrefine.systems.cdmp_system import DEFAULT_TIME_STEP
@@ -102,6 +102,7 @@ class RefinementStack(LearnerGain, LeafSystem):
         - F_T (phase mode wrench, or variant d_prime)
         - p_WT (phase mode displacement, or variant d, d_double_prime, d_normal)
         - quaternion_WT
+        - K_l (gain_input only)
         output_ports:
         - cdmp_state
         - p_WD
@@ -140,6 +141,9 @@ class RefinementStack(LearnerGain, LeafSystem):
         displacement: "d", "d_prime", "d_double_prime" or "d_normal"
             (:mod:`~kinrefine.systems.displacements`).
         phase_params: :class:`PhaseControllerParams` (defaults if None).
+        gain_input: also declare the ``K_l`` input port, after the others
+            (:class:`~kinrefine.systems.rls_learner.LearnerGain`): while it
+            is connected, a system such as the gain scheduler sets K_l.
         rls_params: :class:`RlsParams`.
         time_step: the control period [s].
         min_speed, min_normal_acceleration, min_angular_speed, initial_frame:
@@ -165,6 +169,7 @@ class RefinementStack(LearnerGain, LeafSystem):
         min_angular_speed: float = DEFAULT_MIN_ANGULAR_SPEED,
         initial_frame=None,
         backend: str | None = None,
+        gain_input: bool = False,
     ):
         super().__init__()
         if backend is None:
@@ -245,9 +250,7 @@ class RefinementStack(LearnerGain, LeafSystem):
             )
         )
         self.DeclareDiscreteState(initial)
-        self._K_l_parameter = self.DeclareNumericParameter(
-            BasicVector(np.asarray(rls_params.K_l))
-        )
+        self._declare_gain(rls_params.K_l, gain_input)
         self._backend = backend
         if backend == "numba":
             self._prepare_kernel(rls_params, phase_mode, displacement, initial)
@@ -427,7 +430,7 @@ class RefinementStack(LearnerGain, LeafSystem):
             direction,
             lambda: self._dmp.kernels.forcing_vector(x[IDX.s]),
             lambda: np.array(d),
-            context.get_numeric_parameter(self._K_l_parameter).value(),
+            self.CurrentGain(context),
         )
         new[:STATE_SIZE] = self._dmp.step(x, nu, self._time_step, (weights, weights))
         new[self._frame] = (*columns, 1.0 if defined else 0.0)
@@ -476,7 +479,7 @@ class RefinementStack(LearnerGain, LeafSystem):
             unused if evaluate is None else evaluate(context)
             for _, evaluate, unused in self._kernel_inputs
         ]
-        K_l = context.get_numeric_parameter(self._K_l_parameter).value()
+        K_l = self.CurrentGain(context)
         flag = stack_kernel.stack_tick(
             new, *inputs, K_l, self._last_finite_rows, *self._kernel_args
         )

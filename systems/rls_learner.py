@@ -392,21 +392,51 @@ class RlsCore:
         state[self.dirty_index] = 1.0
 
 
-class LearnerGain:
-    """K_l as a numeric parameter of a learning system's context.
+_NO_GAIN = np.zeros(6)
 
-    The system declares ``self._K_l_parameter``; a pass plan changes the
-    gain between passes (the velocity pass sets it to 0) without rebuilding
-    anything.
+
+class LearnerGain:
+    """K_l of a learning system: a numeric parameter, or an input port.
+
+    By default K_l is a numeric parameter of the system's context: a pass
+    plan changes it between passes (the velocity pass sets it to 0) without
+    rebuilding anything.  With ``gain_input=True`` the system also declares
+    an input port ``K_l`` (6, the diagonal), for a gain set by another
+    system while the simulation runs, such as the
+    :class:`~kinrefine.systems.gain_scheduler.GainScheduler` (beyond the
+    paper): while that port is connected it replaces the parameter; a value
+    that is not 6 finite non-negative numbers learns nothing that tick (K_l
+    = 0), so a fault upstream cannot reach the weights.
     """
 
+    def _declare_gain(self, K_l, gain_input: bool) -> None:
+        self._K_l_parameter = self.DeclareNumericParameter(BasicVector(np.asarray(K_l)))
+        self._K_l_port = self.DeclareVectorInputPort("K_l", 6) if gain_input else None
+
     def SetGain(self, context, K_l) -> None:
-        """Set K_l in ``context`` (the velocity pass sets it to 0)."""
+        """Set the K_l parameter in ``context`` (the velocity pass sets it to 0).
+
+        While the ``K_l`` input port is connected, the port's value is used
+        instead.
+        """
         K_l = RlsParams(K_l=tuple(K_l)).K_l  # validates
         context.get_mutable_numeric_parameter(self._K_l_parameter).set_value(K_l)
 
     def GetGain(self, context) -> np.ndarray:
+        """The K_l parameter in ``context``."""
         return context.get_numeric_parameter(self._K_l_parameter).value().copy()
+
+    def CurrentGain(self, context) -> np.ndarray:
+        """The K_l this tick uses: the ``K_l`` input if declared and
+        connected (0 if it is not 6 finite non-negative numbers), else the
+        parameter."""
+        port = self._K_l_port
+        if port is not None and port.HasValue(context):
+            K_l = port.Eval(context)
+            if np.all(np.isfinite(K_l)) and not np.any(K_l < 0.0):
+                return K_l
+            return _NO_GAIN
+        return context.get_numeric_parameter(self._K_l_parameter).value()
 
 
 class RlsLearner(LearnerGain, LeafSystem):
@@ -425,6 +455,7 @@ class RlsLearner(LearnerGain, LeafSystem):
         - direction
         - nu
         - d
+        - K_l (gain_input only)
         output_ports:
         - weights
         - P_trace
@@ -444,23 +475,30 @@ class RlsLearner(LearnerGain, LeafSystem):
         dmp: the policy to refine (its weights are the initial state).
         params: :class:`RlsParams`.
         time_step: update period [s]; the same as the CDMP's.
+        gain_input: also declare the ``K_l`` input port (:class:`LearnerGain`),
+            declared last.
     """
 
-    def __init__(self, dmp: CartesianDmp, params: RlsParams, time_step: float = 1e-3):
+    def __init__(
+        self,
+        dmp: CartesianDmp,
+        params: RlsParams,
+        time_step: float = 1e-3,
+        *,
+        gain_input: bool = False,
+    ):
         super().__init__()
         self._core = RlsCore(dmp, params, time_step)
         core = self._core
         n = dmp.num_kernels
         self.DeclareDiscreteState(core.initial_state())
-        # K_l lives in the context so that a pass plan can change it between
-        # passes (the velocity pass sets it to 0) without rebuilding anything.
-        self._K_l_parameter = self.DeclareNumericParameter(
-            BasicVector(np.asarray(params.K_l))
-        )
         self._x_port = self.DeclareVectorInputPort("kernel_vector", n)
         self._direction_port = self.DeclareVectorInputPort("direction", 1)
         self._nu_port = self.DeclareVectorInputPort("nu", 1)
         self._d_port = self.DeclareVectorInputPort("d", 6)
+        # K_l lives in the context so that a pass plan can change it between
+        # passes (the velocity pass sets it to 0) without rebuilding anything.
+        self._declare_gain(params.K_l, gain_input)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=time_step, offset_sec=0.0, update=self._update
         )
@@ -505,5 +543,5 @@ class RlsLearner(LearnerGain, LeafSystem):
             float(self._direction_port.Eval(context)[0]),
             lambda: self._x_port.Eval(context),
             lambda: self._d_port.Eval(context),
-            context.get_numeric_parameter(self._K_l_parameter).value(),
+            self.CurrentGain(context),
         )

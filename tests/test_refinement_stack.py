@@ -170,3 +170,58 @@ def test_backend_option(dmp, monkeypatch):
     assert RefinementStack(dmp, **options).backend == "python"
     with pytest.raises(ValueError, match="numba"):
         RefinementStack(dmp, **options, backend="numba")
+
+
+def _gain_port_session(dmp, K_l_source, backend):
+    """The stack with its K_l port fed by ``K_l_source`` (or unconnected, and
+    the same K_l as a parameter), pushed along the path for 1.5 s."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    builder = DiagramBuilder()
+    stack = builder.AddSystem(
+        RefinementStack(
+            dmp,
+            phase_mode="wrench",
+            displacement="d",
+            rls_params=RlsParams(K_l=(20.0,) * 6),
+            gain_input=True,
+            backend=backend,
+        )
+    )
+    initial = dmp.initial_state()
+    # A tool held 5 mm to the side and pushed along the path with 5 N.
+    p_WT = builder.AddSystem(
+        ConstantVectorSource(initial[0:3] + np.array((0.0, 0.005, 0.0)))
+    )
+    builder.Connect(p_WT.get_output_port(), stack.GetInputPort("p_WT"))
+    q_WT = builder.AddSystem(ConstantVectorSource(initial[6:10]))
+    builder.Connect(q_WT.get_output_port(), stack.GetInputPort("quaternion_WT"))
+    F_T = builder.AddSystem(ConstantVectorSource(np.array((0, 0, 0, 5.0, 5.0, 5.0))))
+    builder.Connect(F_T.get_output_port(), stack.GetInputPort("F_T"))
+    if K_l_source is not None:
+        source = builder.AddSystem(ConstantVectorSource(np.asarray(K_l_source)))
+        builder.Connect(source.get_output_port(), stack.GetInputPort("K_l"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(1.5)
+    context = stack.GetMyContextFromRoot(simulator.get_context())
+    return stack.GetOutputPort("weights").Eval(context).copy()
+
+
+@pytest.mark.parametrize(
+    "backend", ["python", "numba"] if refinement_stack.stack_kernel else ["python"]
+)
+def test_the_gain_port_replaces_the_parameter(dmp, backend):
+    initial = dmp.weights_vector()
+    by_parameter = _gain_port_session(dmp, None, backend)
+    by_port = _gain_port_session(dmp, (20.0,) * 6, backend)
+    # The same gain by the port or by the parameter: the same arithmetic.
+    np.testing.assert_array_equal(by_port, by_parameter)
+    assert not np.array_equal(by_port, initial)
+    # A gain of 0 on the port overrides the parameter's 20: nothing learned.
+    np.testing.assert_array_equal(_gain_port_session(dmp, (0.0,) * 6, backend), initial)
+    # A bad gain (NaN, negative) learns nothing either, and no NaN gets in.
+    for bad in ((np.nan,) * 6, (-1.0,) * 6):
+        np.testing.assert_array_equal(_gain_port_session(dmp, bad, backend), initial)

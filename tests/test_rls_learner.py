@@ -353,3 +353,17 @@ def test_gain_helpers(dmp):
 def test_params_validation(kwargs, message):
     with pytest.raises(ValueError, match=message):
         RlsParams(**kwargs)
+
+
+def test_gain_input_declares_the_K_l_port_last(dmp):
+    params = RlsParams(K_l=(1.0,) * 6)
+    plain = RlsLearner(dmp, params)
+    with_port = RlsLearner(dmp, params, gain_input=True)
+    assert with_port.num_input_ports() == plain.num_input_ports() + 1
+    port = with_port.get_input_port(with_port.num_input_ports() - 1)
+    assert (port.get_name(), port.size()) == ("K_l", 6)
+    # Unconnected, the parameter is the gain.
+    context = with_port.CreateDefaultContext()
+    np.testing.assert_array_equal(with_port.CurrentGain(context), np.ones(6))
+    with_port.get_input_port(port.get_index()).FixValue(context, np.full(6, 2.0))
+    np.testing.assert_array_equal(with_port.CurrentGain(context), np.full(6, 2.0))
