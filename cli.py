@@ -13,6 +13,8 @@ Subcommands:
   metrics.json and figures.
 * ``stability --variant a|b|c --out DIR``: critical learning gain against
   environment stiffness; stability.json and figures.
+* ``figures --out DIR [--quick]``: every figure from simulations (PDF and
+  PNG) and ``figures.json`` (:mod:`kinrefine.analysis.figures`).
 * ``bench``: per-step cost beside movement_primitives (``--json FILE``).
 """
 
@@ -20,8 +22,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
+
+# The least-squares problems here are small (kernels x samples): OpenBLAS's
+# threads gain nothing on them and, on a busy machine, contend for the
+# cores (a 20000 x 31 lstsq took 14 times longer with two threads than with
+# one on a loaded 2-core machine).  Set before numpy loads OpenBLAS; a
+# caller's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
@@ -235,6 +245,22 @@ def _with_overrides(scenario, args):
     return dataclasses.replace(scenario, **changes)
 
 
+def point_batch_baselines(result) -> dict:
+    """The batch baseline replayed each way of :data:`BATCH_REPLAYS` on a
+    point session: {label: refined policy}; each one's error to the target
+    goes into ``result.metrics["batch_baseline"][label]``."""
+    from kinrefine.diagrams.point_refinement import batch_baseline, policy_error
+
+    batch = {}
+    result.metrics["batch_baseline"] = {}
+    for label, jitter, source in BATCH_REPLAYS:
+        batch[label] = batch_baseline(result, jitter, source)
+        result.metrics["batch_baseline"][label] = policy_error(
+            batch[label], result.target
+        )
+    return batch
+
+
 def _simulate_point(scenario, args) -> int:
     from kinrefine.analysis.progress import ProgressReporter
     from kinrefine.analysis.refinement_plots import (
@@ -245,8 +271,6 @@ def _simulate_point(scenario, args) -> int:
         plot_speed_profile,
     )
     from kinrefine.diagrams.point_refinement import (
-        batch_baseline,
-        policy_error,
         run_point_refinement,
         write_metrics,
     )
@@ -260,11 +284,7 @@ def _simulate_point(scenario, args) -> int:
     metrics = result.metrics
     written = [dump_scenario(scenario, out / "scenario.yaml")]
     if not args.no_batch:
-        batch = {}
-        metrics["batch_baseline"] = {}
-        for label, jitter, source in BATCH_REPLAYS:
-            batch[label] = batch_baseline(result, jitter, source)
-            metrics["batch_baseline"][label] = policy_error(batch[label], result.target)
+        batch = point_batch_baselines(result)
         written += plot_batch_against_recursive(
             result.target, result.refined_policy, batch, out / "batch_vs_recursive"
         )
@@ -515,6 +535,9 @@ def build_parser() -> argparse.ArgumentParser:
     from kinrefine.analysis.stability_cli import add_stability_parser
 
     add_stability_parser(commands)
+    from kinrefine.analysis.figures import add_figures_parser
+
+    add_figures_parser(commands)
     bench = commands.add_parser(
         "bench", help="per-step cost beside movement_primitives"
     )

@@ -56,34 +56,37 @@ def plot_paths(result, path_without_suffix, title: str | None = None) -> list[Pa
 
 
 def plot_convergence(metrics_by_variant: dict, path_without_suffix) -> list[Path]:
-    """RMS position and orientation error to the target after each pass."""
+    """RMS position and orientation error to the target after each pass.
+
+    One column wide: position above orientation, one line per variant
+    (``metrics_by_variant`` maps a variant to its ``metrics.json`` content).
+    """
+    from matplotlib.ticker import LogLocator, ScalarFormatter
+
     with paper_style():
         figure, (ax_p, ax_q) = plt.subplots(
-            1, 2, figsize=(DOUBLE_COLUMN_WIDTH, 2.4), layout="constrained"
+            2, 1, figsize=(SINGLE_COLUMN_WIDTH, 3.4), sharex=True, layout="constrained"
         )
+        most = 0
         for index, (variant, metrics) in enumerate(metrics_by_variant.items()):
             passes = metrics["passes"]
+            most = max(most, len(passes))
             x = np.arange(len(passes))
-            ax_p.semilogy(
-                x,
-                [p["position_rms_m"] * 1e3 for p in passes],
-                marker="o",
-                color=f"C{index}",
-                label=f"variant {variant}",
-            )
+            style = {"marker": "o", "color": f"C{index}", "label": f"variant {variant}"}
+            ax_p.semilogy(x, [p["position_rms_m"] * 1e3 for p in passes], **style)
             ax_q.semilogy(
-                x,
-                [np.degrees(p["orientation_rms_rad"]) for p in passes],
-                marker="o",
-                color=f"C{index}",
-                label=f"variant {variant}",
+                x, [np.degrees(p["orientation_rms_rad"]) for p in passes], **style
             )
         for ax in (ax_p, ax_q):
-            ax.set_xlabel("pass")
-            ax.set_xticks(x)
-            ax.legend()
-        ax_p.set_ylabel("RMS position error [mm]")
-        ax_q.set_ylabel("RMS orientation error [deg]")
+            # Plain numbers on the log axis: the errors span about a decade.
+            ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.yaxis.set_major_formatter(ScalarFormatter())
+            ax.yaxis.set_minor_formatter(plt.NullFormatter())
+        ax_q.set_xticks(np.arange(most))
+        ax_q.set_xlabel("pass (0: before refinement)")
+        ax_p.set_ylabel("RMS position\nerror [mm]")
+        ax_q.set_ylabel("RMS orientation\nerror [deg]")
+        ax_p.legend(loc="upper right")
         return save_figure(figure, path_without_suffix)
 
 

@@ -145,3 +145,18 @@ def test_simulate_names_every_robot_scenario(capsys):
     assert "--replay is available for the point scenario only" in (
         capsys.readouterr().err
     )
+
+
+def test_figures_takes_its_options(capsys):
+    from kinrefine.cli import build_parser
+
+    args = build_parser().parse_args(
+        ["figures", "--out", "figs", "--quick", "--only", "convergence", "stability"]
+    )
+    assert args.quick and args.only == ["convergence", "stability"]
+    assert args.run.__name__ == "command_figures"
+    # A figure name that does not exist is a usage error, with the choices.
+    with pytest.raises(SystemExit) as exit_info:
+        main(["figures", "--out", "figs", "--only", "bogus"])
+    assert exit_info.value.code == 2
+    assert "pih_paths" in capsys.readouterr().err
