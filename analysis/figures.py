@@ -316,6 +316,9 @@ def _panda_pih_source(quick: bool) -> _Source:
         # The built-in first pass: back up from where the attempt stopped,
         # then down into the hole.
         changes = _quick_changes(scenario, [_faster(scenario.passes[0])], False)
+        # The operator's pace along the path (it slows at the hole) sets the
+        # guided legs' speed in this scenario, not the legs' own speeds.
+        changes["guide_speed_profile"] = _faster(scenario.guide_speed_profile)
     scenario = _changed(scenario, changes)
     command = "kinrefine simulate panda-pih --out data/panda-pih"
     if quick:
