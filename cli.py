@@ -10,7 +10,9 @@ Subcommands:
 * ``simulate point --variant a|b|c``: refinement on a compliant tool
   (Section III); metrics.json and figures.
 * ``simulate panda-pih``: the Panda peg-in-hole refinement (Section IV);
-  metrics.json and figures.
+  metrics.json and figures.  Likewise ``simulate panda-grinding``,
+  ``simulate ur10-assembly`` and ``simulate dual-lwr-poles`` (the bimanual
+  LWR 4 pole assembly).
 * ``stability --variant a|b|c --out DIR``: critical learning gain against
   environment stiffness; stability.json and figures.
 * ``figures --out DIR [--quick]``: every figure from simulations (PDF and
@@ -184,7 +186,13 @@ timing errors of a learning process outside it, and with the phase
 recovered from the guided pose (what the paper says ref [16] must do)."""
 
 
-SCENARIO_NAMES = ("point", "panda-pih", "panda-grinding", "ur10-assembly")
+SCENARIO_NAMES = (
+    "point",
+    "panda-pih",
+    "panda-grinding",
+    "ur10-assembly",
+    "dual-lwr-poles",
+)
 """Built-in scenarios of ``kinrefine simulate NAME``."""
 
 
@@ -367,9 +375,16 @@ def _robot_scenario_options(scenario, args):
         if args.passes < 0:
             raise ValueError(f"--passes must be >= 0, got {args.passes}")
         scenario.passes = scenario.passes[: args.passes]
-    if args.no_velocity_pass and hasattr(scenario, "velocity_profile"):
+    # A flag the scenario has no use for is an error, not silently dropped.
+    if args.no_velocity_pass:
+        if not hasattr(scenario, "velocity_profile"):
+            raise ValueError("--no-velocity-pass: this scenario has no velocity pass")
         scenario.velocity_profile = []
-    if args.displacement is not None and hasattr(scenario, "displacement"):
+    if args.displacement is not None:
+        if not hasattr(scenario, "displacement"):
+            raise ValueError(
+                "--displacement: this scenario's displacement is fixed by its variant"
+            )
         scenario.displacement = args.displacement
     return scenario
 
@@ -384,6 +399,18 @@ def _simulate_panda_grinding(args) -> int:
     scenario = _robot_scenario_options(PandaGrindingScenario(), args)
     result = run_panda_grinding(scenario)
     return _report_robot_scenario("panda-grinding", result, write_outputs, args)
+
+
+def _simulate_dual_lwr_poles(args) -> int:
+    from kinrefine.diagrams.dual_lwr import (
+        DualLwrPolesScenario,
+        run_dual_lwr_poles,
+        write_outputs,
+    )
+
+    scenario = _robot_scenario_options(DualLwrPolesScenario(), args)
+    result = run_dual_lwr_poles(scenario)
+    return _report_robot_scenario("dual-lwr-poles", result, write_outputs, args)
 
 
 def _simulate_ur10_assembly(args) -> int:
@@ -414,6 +441,7 @@ ROBOT_SCENARIOS = {
     "panda-pih": _simulate_panda_pih,
     "panda-grinding": _simulate_panda_grinding,
     "ur10-assembly": _simulate_ur10_assembly,
+    "dual-lwr-poles": _simulate_dual_lwr_poles,
 }
 """``kinrefine simulate NAME`` for the robot scenarios: NAME -> runner(args)."""
 
@@ -475,8 +503,8 @@ def build_parser() -> argparse.ArgumentParser:
         "scenario",
         nargs="?",
         default=None,
-        help="built-in scenario: point, panda-pih, panda-grinding or "
-        "ur10-assembly (or give --scenario FILE)",
+        help="built-in scenario: point, panda-pih, panda-grinding, "
+        "ur10-assembly or dual-lwr-poles (or give --scenario FILE)",
     )
     simulate.add_argument(
         "--scenario",
@@ -504,9 +532,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument(
         "--displacement",
-        choices=("d", "d_prime", "d_double_prime"),
+        choices=("d", "d_prime", "d_double_prime", "d_normal"),
         default=None,
-        help="override the variant's displacement (eqs 21, 22, 24)",
+        help="override the variant's displacement (eqs 21, 22, 24; d_normal: "
+        "eq 21 with its position part normal to t_p)",
     )
     simulate.add_argument(
         "--learning-fraction",

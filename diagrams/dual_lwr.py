@@ -29,7 +29,9 @@ is controlled in absolute and relative coordinates
   the other follows, "so that it preserves the relative coordinates".
 
 The operator is an external wrench (an ExternallyAppliedSpatialForce) at a
-tool frame, a piecewise-constant push (:class:`Push`).
+tool frame: a piecewise-constant push (:class:`Push`), or a
+:class:`~kinrefine.systems.human_operator.HumanOperator` holding one tool
+(the ``dual-lwr-poles`` scenario, below).
 
 Decisions:
 
@@ -72,13 +74,165 @@ Decisions:
   (:func:`~kinrefine.systems.dual_arm.critical_relative_damping`).
 * **Frenet-Serret frame.** The gains are isotropic, so R_WF does not change
   the impedance; the stack's frame is still connected (eq 32).
+
+The ``dual-lwr-poles`` scenario (:func:`run_dual_lwr_poles`,
+``kinrefine simulate dual-lwr-poles --out DIR``): the stored absolute
+policy is the carry demonstration (:func:`carry_demonstration`, the pair
+assembled but for the 30 mm gap); the operator wants the carry to pass an
+obstacle and refines the absolute path in passes back and forth by guiding
+the pole tip (tool 1) by the hand; arm 2 follows through the relative
+coordinates, and the relative pose (the pole tip 30 mm before the socket,
+on its axis) is held within the socket's tolerance throughout.
+
+* **The hand is the HumanOperator, not a Push.**  A Push is a wrench
+  constant over an interval: it cannot follow a path, turn, or pull toward
+  an intended pose, so it cannot refine anything on purpose.  The
+  HumanOperator fits as it is: it holds one tool frame (its inputs are
+  controller 1's measured p_WE, quaternion_WE, V_WE; its wrench acts on
+  tool 1's body at frame 1 through the PointWrenchApplier), its progress
+  input is the absolute stack's, and its target is the intended path of
+  *the held tool*, the intended absolute path mapped through the inverse
+  map (:func:`~kinrefine.systems.dual_arm.arm_poses`) with the held
+  relative pose (:func:`held_tool_path`).  Its push along the path
+  displaces the pair along t_p, which eq (23) turns into nu (no wrench is
+  measured: variant c); its pull across the path is the displacement d''
+  (eq 24) the learner absorbs.  The absolute frame lies 15 mm from tool 1
+  (half the gap), so the hand's force on tool 1 acts on the absolute pose
+  with a lever of 15 mm: next to no torque.  Pushing arm 2 instead
+  (``held_arm=2``) is the same by symmetry.
+* **The intended path** (:func:`intended_absolute_path`): the carry's
+  absolute path displaced by ``obstacle_offset_m`` = 30 mm times a C2
+  bump over progress [0.2, 0.8] (peak at 0.5), normal to the path in the
+  vertical plane through its tangent (the carry descends, so "up and
+  forward": an obstacle under the middle of the carry); the orientation
+  and both ends are the policy's.  A displaced assembly location (the end
+  pose moved) would need the end pose refined: the learner's updates
+  vanish there with the phase, so the operator must press at the end
+  (``Leg.dwell``, 3 s per end in the point scenario), seconds of simulation
+  at a realtime factor of 0.25; left for later.
+* **Learner**: the augmented error (``regressor="augmented"``), kappa 1,
+  gamma 3, by measurement on the quick session (two passes, 0 -> 0.85 ->
+  0.15, the hand pushing along the intended path's chord): absolute
+  position RMS 11.2 -> 4.6 -> 1.6 mm, max 30 -> 10.8 -> 3.5 mm,
+  orientation RMS (at the nearest position; the intended orientation is
+  the policy's) 6.1 -> 5.7 -> 3.6 mrad; the station's default (filtered
+  regressor, kappa 0.5, gamma 1, the point scenario's variant c) gave
+  11.2 -> 3.4 -> 3.7 mm, 30 -> 7.7 -> 9.1 mm, 6.1 -> 9.2 -> 8.0 mrad: its
+  correction trails the operator in the direction of travel (the residual
+  peaked at progress 0.45 after the forward pass) and the pass back
+  shifted it the other way instead of reducing it.
+* **The hand feels the tangent** (``operator_feels_tangent``, the
+  HumanOperator's ``t_p`` input from the absolute stack), by measurement
+  on the full session: with the chord the third pass ended at 2.4 mm RMS,
+  6.1 mm max and the end pose 1.85 mm off, with hooks of about 5 mm at
+  both rest-to-rest ends of the refined path (there the chord and the held
+  t_p differ, and the part of the 20 N push across t_p is learned as a
+  correction, the HumanOperator's "Felt tangent" note); with the felt
+  tangent 1.5 mm RMS, 2.8 mm max, end pose 0.5 mm.  The cost: tilt peaks
+  of 2.4-3.0 mrad (against 0.9) when the Frenet-Serret frame, held while
+  the path is slow, starts to turn and the hand's push turns with it;
+  within the 12.5 mrad tolerance.
+* **The operator** (``OperatorParams(patience=1.0)``, else the defaults:
+  800 N/m hand, 0.3 N noise, tolerance 0.02, noise seed 0).  The robot stops about 0.01
+  in progress short of the hand's turning point: there the hand's lead is
+  small, its push (push_gain x lead) falls inside eq (23)'s 2 mm deadband
+  (2 N at the pair's 1000 N/m).  A tolerance of 0.003 (the point
+  scenario's) made every turn wait out the whole patience (measured: the
+  robot held at 0.840 for a turn at 0.85).  The guided passes run at
+  0.2 progress/s (nu 0.8); measured nu 0.62-0.68 while guided, the hand's
+  force 15-18 N.
+* **Passes**: three over the whole path (0 -> 1 -> 0 -> 1) by default;
+  ``quick=True`` runs ``quick_passes``, over the obstacle and back
+  (0 -> 0.85 -> 0.15), 11 s simulated, for the tests.
+* **Measured** (defaults; ``run_dual_lwr_poles()``, i.e.
+  ``kinrefine simulate dual-lwr-poles``): absolute position RMS 11.2 ->
+  4.3 -> 1.55 -> 1.53 mm (86 %), max 30 -> 11.5 -> 3.8 -> 2.8 mm, end pose
+  within 0.5 mm, orientation RMS 6.1 -> 6.5 -> 4.3 -> 5.9 mrad; relative
+  lateral error at most 0.30 mm (tolerance 0.5), tilt 3.0 mrad (12.5),
+  hand force 16-19 N, no contact, no saturated joint; passes of 6.8, 7.2,
+  7.1 s; the insertion succeeds (below).  Quick (``quick=True``): 11.2 ->
+  4.3 -> 1.5 mm RMS (87 %), max 30 -> 11.5 -> 3.6 mm; lateral 0.30 mm,
+  tilt 2.6 mrad.
+* **Cost.** The plant, both controllers and the relative CDMP run at
+  0.5 ms (the relative stiffness needs it, above): realtime factor 0.17-
+  0.31 on the shared 2-core machine (21 s of session in 99 s, the quick
+  session's 11 s in 45-55 s, plus 2.5 s of insertion in 8-13 s).  A
+  cProfile of 3 s of guided session (self time, inflated for small Python
+  functions): the quaternion jets of the cooperative maps
+  (:mod:`~kinrefine.systems.dual_arm`: AbsoluteRelativePose, ArmDesiredMotion,
+  RelativeImpedance, each pose's second-order jet in pure Python) 31 %;
+  the C++ simulator itself (plant, SceneGraph, framework, AdvanceTo's
+  self time) 13 %, with port evaluation and copies another ~10 %; the two
+  FsImpedanceControllers 11 %; the relative BidirectionalCdmp (Python
+  CDMP step at 2 kHz, plus the metrics' rollouts) 10 %; the
+  HumanOperator 2.5 %; the RefinementStack (numba) 2 %.  The cheapest
+  gains: the jets compiled (numba) or fused into one system, and the
+  constant relative CDMP replaced by its pose while the carry runs.
+* **Relative tolerance, checked per pass.**  The socket bounds the error
+  *across* the pole axis: the lateral position (x, y of frame 1) against
+  the radial clearance, 0.5 mm, and the tilt (the rotation vector's part
+  across the axis) against clearance / depth, 12.5 mrad
+  (``relative_within_tolerance``).  The axial error (the gap is 30 mm) and
+  the rotation about the round pole's axis do not decide the insertion;
+  they are reported too (``relative_axial_error_max_m``,
+  ``relative_position_error_max_m``, ``relative_angle_error_max_rad``) and
+  measured within the same bounds.  With the hand's 16-19 N on one tool
+  the lateral error stays at 0.26-0.30 mm (f / (k + 2 K_r) = 0.31 mm at
+  18.6 N), the tilt below 3 mrad.
+* **Contact force**: the sum of the point-contact forces on tool 1's body
+  (:class:`~kinrefine.systems.tcp_signals.ContactForceOnBody`), the pole
+  that enters the socket; zero throughout the carry (the tip stays 30 mm
+  before the mouth), which is part of the success.
+* **The insertion** (:func:`insert_poles`, after the session when
+  ``insertion_depth_m`` > 0): a fresh station whose absolute stack holds
+  the refined carry's end pose (a CDMP at rest there; with no hand eq (23)
+  keeps nu = 0) while the relative CDMP runs an insertion policy
+  (:func:`insertion_demonstration`: the socket's mouth from 30 mm before
+  the tip to 20 mm behind it, minimum jerk over 2 s) at nu = 1 on its own
+  clock.  The carry's relative CDMP is fitted to the constant
+  pre-insertion pose and shares the stack's phase, so during the guided
+  carry nothing can insert by accident.  Success: the tip 18 mm or more
+  beyond the mouth (insertion depth - 2 mm) with the contact force below
+  20 N.  Measured: 20.0 mm deep, 0.3 nm off the axis, no contact at all
+  (the relative pose is held to nanometres without a hand), 2.5 s in
+  12-13 s of wall time.  That contact is real: the same insertion with the
+  pair misaligned by 1 mm (twice the clearance) meets the socket's rim at
+  79 N and jams against the wall (12 N, 8 mm deep at 1.3 s).
+
+``metrics.json`` of :func:`run_dual_lwr_poles`:
+
+* ``passes``: entry 0 the policy before refinement, then one per pass
+  (a pass ends when the operator turns):
+  ``position_rms_m``, ``position_max_m``, ``orientation_rms_rad``,
+  ``orientation_max_rad``, ``end_position_error_m``,
+  ``end_orientation_error_rad`` (the absolute policy's path against the
+  intended absolute path,
+  :func:`~kinrefine.diagrams.point_refinement.policy_error`), and for the
+  passes ``relative_lateral_error_max_m``, ``relative_axial_error_max_m``,
+  ``relative_position_error_max_m``, ``relative_tilt_error_max_rad``,
+  ``relative_angle_error_max_rad``, ``relative_within_tolerance``,
+  ``max_contact_force_N``, ``max_hand_force_N``, ``duration_s``,
+  ``realtime_factor``.
+* ``tolerances``: ``relative_lateral_m``, ``relative_tilt_rad``.
+* ``session``: the relative errors and forces over the whole session,
+  ``saturated_steps``, ``finite``, ``passes_completed``,
+  ``absolute_rms_reduction`` (1 - last / first position RMS).
+* ``insertion``: ``depth_m``, ``required_depth_m``, ``lateral_offset_m``,
+  ``max_contact_force_N``, ``force_limit_N``, ``finite``, ``success``,
+  ``duration_s``, ``realtime_factor`` (:func:`insert_poles`).
+* ``simulation``: simulated time (session and insertion), wall time
+  (total, build, session, metrics, insertion) and the realtime factor of
+  the guided session.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
@@ -89,9 +243,16 @@ from pydrake.multibody.tree import FixedOffsetFrame, JacobianWrtVariable
 from pydrake.solvers import Solve
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Gain, LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Gain,
+    LogVectorOutput,
+    TrajectorySource,
+)
 from pydrake.trajectories import PiecewisePolynomial
 
+from kinrefine.diagrams.pass_plan import run_pass_plan
+from kinrefine.diagrams.point_refinement import policy_error, write_metrics
 from kinrefine.models.environments import add_pole_socket
 from kinrefine.models.lwr4 import add_dual_lwr4
 from kinrefine.models.tools import add_tool
@@ -108,11 +269,18 @@ from kinrefine.systems.dual_arm import (
 from kinrefine.systems.free_body_impedance import ImpedanceGains
 from kinrefine.systems.frenet_serret import frame_at_path_start
 from kinrefine.systems.fs_impedance import FsImpedanceController
+from kinrefine.systems.human_operator import (
+    HumanOperator,
+    Leg,
+    OperatorParams,
+    TargetPath,
+)
 from kinrefine.systems.phase_controller import PhaseControllerParams
 from kinrefine.systems.point_wrench_applier import PointWrenchApplier
 from kinrefine.systems.quaternions import quat_exp, quat_multiply
 from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import RlsParams, displacement_gain
+from kinrefine.systems.tcp_signals import ContactForceOnBody
 
 FS_MIN_SPEED = 0.01
 """Path speed at nu = 1 below which the Frenet-Serret frame holds [m/s]."""
@@ -143,9 +311,11 @@ class DualLwrScenario:
         relative_rotational_stiffness: [N m/rad].
         clearance: the socket's radial clearance [m].
         learning_fraction: kappa of :func:`displacement_gain`.
+        regressor, gamma: the learner's (``RlsParams``).
         phase_controller: eq (23)'s gains (defaults derived for 500 N/m).
         time_step: of the plant, the controllers and both CDMPs [s]
             (module docstring: the relative stiffness needs 0.5 ms).
+        log_period: of the loggers [s]; None logs every ``time_step``.
     """
 
     spacing: float = 1.2
@@ -161,9 +331,12 @@ class DualLwrScenario:
     time_step: float = 5e-4
     clearance: float = 0.5e-3
     learning_fraction: float = 0.5
+    regressor: str = "filtered"
+    gamma: float = 1.0
     phase_controller: PhaseControllerParams = field(
         default_factory=PhaseControllerParams
     )
+    log_period: float | None = None
 
     @property
     def relative_position_tolerance_m(self) -> float:
@@ -272,6 +445,7 @@ class DualLwrStation:
     loggers: dict
     q0: np.ndarray
     absolute_policy: CartesianDmp
+    operator: HumanOperator | None
     relative_policy: CartesianDmp
     scenario: DualLwrScenario
     K_l: np.ndarray
@@ -335,6 +509,11 @@ def make_dual_lwr_station(
     scenario: DualLwrScenario | None = None,
     *,
     push: Push | None = None,
+    operator: HumanOperator | None = None,
+    held_arm: int = 1,
+    absolute_policy: CartesianDmp | None = None,
+    relative_policy: CartesianDmp | None = None,
+    relative_nu: float | None = None,
     meshcat=None,
 ) -> DualLwrStation:
     """Build the bimanual station (module docstring).
@@ -342,11 +521,28 @@ def make_dual_lwr_station(
     Args:
         scenario: the parameters (defaults if None).
         push: the operator's wrench (none if None).
+        operator: a :class:`~kinrefine.systems.human_operator.HumanOperator`
+            whose hand holds tool ``held_arm`` (its wrench replaces
+            ``push``; give one or the other), or None.
+        held_arm: 1 or 2, the tool the operator holds.
+        absolute_policy: the absolute policy the stack runs (default the
+            one fitted to :func:`carry_demonstration`).
+        relative_policy: the relative CDMP's policy (default the constant
+            pre-insertion pose, :func:`relative_pose`).
+        relative_nu: None drives the relative CDMP with the stack's nu (one
+            phase for both); a number drives it at that constant nu, on its
+            own clock (the insertion, :func:`insert_poles`).
         meshcat: a Meshcat to draw in, or None.
     """
     scenario = DualLwrScenario() if scenario is None else scenario
+    if operator is not None and push is not None:
+        raise ValueError("give the operator's hand as push or operator, not both")
+    if held_arm not in (1, 2):
+        raise ValueError(f"held_arm must be 1 or 2, got {held_arm!r}")
     push = Push() if push is None else push
-    absolute_policy, relative_policy = fit_policies(scenario)
+    fitted, fitted_relative = fit_policies(scenario)
+    absolute_policy = fitted if absolute_policy is None else absolute_policy
+    relative_policy = fitted_relative if relative_policy is None else relative_policy
 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(
@@ -379,7 +575,8 @@ def make_dual_lwr_station(
 
     context = plant.CreateDefaultContext()
     x0 = absolute_policy.initial_state()
-    p_r, q_r = relative_pose(scenario)
+    x0_r = relative_policy.initial_state()
+    p_r, q_r = x0_r[0:3], x0_r[6:10]
     p1, q1, p2, q2 = arm_poses(x0[0:3], x0[6:10], p_r, q_r)
     q0 = solve_start_configuration(plant, context, arms, frames, ((p1, q1), (p2, q2)))
     plant.SetPositions(context, q0)
@@ -409,16 +606,24 @@ def make_dual_lwr_station(
         for arm, frame in zip(arms, frames)
     )
     K_l = displacement_gain(absolute_policy.gains, scenario.learning_fraction)
+    try:
+        initial_frame = frame_at_path_start(absolute_policy, min_speed=FS_MIN_SPEED)
+    except ValueError:
+        # A policy at rest (the insertion's hold) has no tangent; the gains
+        # are isotropic, so the world frame does as well as any.
+        initial_frame = None
     stack = builder.AddSystem(
         RefinementStack(
             absolute_policy,
             phase_mode="displacement",
             displacement="d_double_prime",
-            rls_params=RlsParams(K_l=tuple(K_l)),
+            rls_params=RlsParams(
+                K_l=tuple(K_l), gamma=scenario.gamma, regressor=scenario.regressor
+            ),
             phase_params=scenario.phase_controller,
             time_step=scenario.time_step,
             min_speed=FS_MIN_SPEED,
-            initial_frame=frame_at_path_start(absolute_policy, min_speed=FS_MIN_SPEED),
+            initial_frame=initial_frame,
         )
     )
     relative_cdmp = builder.AddSystem(
@@ -463,7 +668,11 @@ def make_dual_lwr_station(
         ("A_WD", "A_WA"),
     ):
         connect(stack.GetOutputPort(stack_name), desired.GetInputPort(name))
-    connect(stack.GetOutputPort("nu"), relative_cdmp.get_nu_input_port())
+    if relative_nu is None:
+        connect(stack.GetOutputPort("nu"), relative_cdmp.get_nu_input_port())
+    else:
+        clock = builder.AddSystem(ConstantVectorSource([float(relative_nu)]))
+        connect(clock.get_output_port(), relative_cdmp.get_nu_input_port())
     for cdmp_name, name in (
         ("p_WD", "p_r"),
         ("quaternion_WD", "quaternion_r"),
@@ -475,22 +684,44 @@ def make_dual_lwr_station(
         if name != "A_r":
             connect(port, coupling.GetInputPort(f"{name}_desired"))
 
-    pushed = tools[push.arm - 1]
-    X_SE = frames[push.arm - 1].GetFixedPoseInBodyFrame()
-    hand = builder.AddSystem(TrajectorySource(push.trajectory()))
+    arm = held_arm if operator is not None else push.arm
+    pushed = tools[arm - 1]
+    X_SE = frames[arm - 1].GetFixedPoseInBodyFrame()
+    if operator is None:
+        hand = builder.AddSystem(TrajectorySource(push.trajectory()))
+        hand_port = hand.get_output_port()
+    else:
+        builder.AddSystem(operator)
+        held = controllers[arm - 1]
+        for measured, name in (
+            ("p_WE", "p_WT"),
+            ("quaternion_WE", "quaternion_WT"),
+            ("V_WE", "V_WT"),
+        ):
+            connect(held.GetOutputPort(measured), operator.GetInputPort(name))
+        connect(stack.GetOutputPort("progress"), operator.get_progress_input_port())
+        if operator.get_t_p_input_port() is not None:
+            connect(stack.GetOutputPort("t_p"), operator.get_t_p_input_port())
+        hand_port = operator.get_wrench_W_output_port()
     applier = builder.AddSystem(
         PointWrenchApplier(pushed.body.index(), X_SE.translation())
     )
-    connect(hand.get_output_port(), applier.get_input_port())
+    connect(hand_port, applier.get_input_port())
     connect(applier.get_output_port(), plant.get_applied_spatial_force_input_port())
+    contact = builder.AddSystem(ContactForceOnBody(tools[0].body.index()))
+    connect(plant.get_contact_results_output_port(), contact.get_input_port())
 
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer
 
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
 
+    log_period = (
+        scenario.time_step if scenario.log_period is None else scenario.log_period
+    )
+
     def log(port):
-        return LogVectorOutput(port, builder, publish_period=scenario.time_step)
+        return LogVectorOutput(port, builder, publish_period=log_period)
 
     loggers = {
         "q": log(plant.get_state_output_port()),
@@ -506,8 +737,11 @@ def make_dual_lwr_station(
         "p_W2": log(controllers[1].GetOutputPort("p_WE")),
         "saturated_1": log(controllers[0].GetOutputPort("saturated")),
         "saturated_2": log(controllers[1].GetOutputPort("saturated")),
-        "hand": log(hand.get_output_port()),
+        "hand": log(hand_port),
+        "contact": log(contact.get_output_port()),
     }
+    if operator is not None:
+        loggers["leg"] = log(operator.get_leg_output_port())
     diagram = builder.Build()
     return DualLwrStation(
         diagram=diagram,
@@ -528,6 +762,7 @@ def make_dual_lwr_station(
         relative_policy=relative_policy,
         scenario=scenario,
         K_l=K_l,
+        operator=operator,
     )
 
 
@@ -603,16 +838,543 @@ def simulate_dual_lwr(
     return DualLwrRun(metrics=metrics, logs=logs, station=station)
 
 
+# --------------------------------------------------------- dual-lwr-poles
+ROLLOUT_STEP = 1e-3
+"""Step of the kinematic rollouts that define and measure paths [s]
+(:func:`~kinrefine.diagrams.point_refinement.policy_error` uses 1 ms)."""
+
+OPERATOR_TIME_STEP = 1e-3
+"""The hand's planning period [s]; its wrench follows the measured tool at
+every plant step (it is an output of the inputs)."""
+
+
+def _poles_station_default() -> DualLwrScenario:
+    return DualLwrScenario(log_period=1e-3)
+
+
+@dataclass
+class DualLwrPolesScenario:
+    """The ``dual-lwr-poles`` refinement session (module docstring).
+
+    Attributes:
+        station: the bimanual station (logged at 1 ms).
+        obstacle_offset_m: how far the intended absolute path passes from
+            the carry over the middle of the path [m], normal to the path
+            in the vertical plane through it (up and forward).
+        obstacle_centre, obstacle_width: where along the path (progress)
+            the offset is, a C2 bump (zero beyond centre +- width / 2).
+        held_arm: the tool the operator guides (1: the pole tip).
+        passes: each pass a list of (target progress, speed [progress/s])
+            legs; the first starts at progress 0.
+        quick_passes: the shortened session (``quick=True``, tests/CI):
+            over the obstacle and back, turning inside the path.
+        learning_fraction, regressor, gamma: the absolute stack's learner
+            (replace the station's; module docstring, "Learner").
+        operator: the hand.
+        operator_feels_tangent: the hand pushes along the stack's t_p and
+            pulls across it (``HumanOperator(feel_tangent=True)``) instead
+            of along the intended path's chord.
+        max_session_time: simulated limit of the guided session [s].
+        insertion_depth_m: how deep the pole tip enters the socket in the
+            insertion after the session [m] (0: no insertion); the socket
+            is 40 mm deep.
+        insertion_duration_s: tau of the relative insertion policy [s].
+        insertion_settle_s: simulated after it [s].
+        insertion_force_limit_N: success needs the contact force below it.
+    """
+
+    station: DualLwrScenario = field(default_factory=_poles_station_default)
+    obstacle_offset_m: float = 0.03
+    obstacle_centre: float = 0.5
+    obstacle_width: float = 0.6
+    held_arm: int = 1
+    passes: list = field(
+        default_factory=lambda: [[(1.0, 0.2)], [(0.0, 0.2)], [(1.0, 0.2)]]
+    )
+    quick_passes: list = field(default_factory=lambda: [[(0.85, 0.2)], [(0.15, 0.2)]])
+    learning_fraction: float = 1.0
+    regressor: str = "augmented"
+    gamma: float = 3.0
+    operator: OperatorParams = field(
+        default_factory=lambda: OperatorParams(patience=1.0)
+    )
+    operator_feels_tangent: bool = True
+    max_session_time: float = 60.0
+    insertion_depth_m: float = 0.02
+    insertion_duration_s: float = 2.0
+    insertion_settle_s: float = 0.5
+    insertion_force_limit_N: float = 20.0
+
+    def __post_init__(self):
+        if self.held_arm not in (1, 2):
+            raise ValueError(f"held_arm must be 1 or 2, got {self.held_arm!r}")
+        if not (self.obstacle_width > 0.0 and 0.0 <= self.obstacle_centre <= 1.0):
+            raise ValueError("need obstacle_width > 0 and obstacle_centre in [0, 1]")
+
+
+def _bump(progress, centre, width):
+    """C2 bump: 1 at ``centre``, 0 beyond ``width / 2`` on either side."""
+    x = np.clip(np.abs(np.asarray(progress) - centre) / (0.5 * width), 0.0, 1.0)
+    return (1.0 - x**2) ** 3
+
+
+def intended_absolute_path(
+    policy: CartesianDmp, scenario: DualLwrPolesScenario
+) -> TargetPath:
+    """The absolute path the operator wants: the carry, clear of an obstacle.
+
+    The policy's path (forward rollout) displaced by ``obstacle_offset_m``
+    times a bump in progress, normal to the path in the vertical plane
+    through its tangent (the up vector made normal to the tangent); the
+    orientation is the policy's.
+    """
+    base = TargetPath.from_rollout(policy.rollout(ROLLOUT_STEP, 1.0))
+    tangent = np.gradient(base.p, base.progress, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    up = np.array((0.0, 0.0, 1.0))
+    normal = up - (tangent @ up)[:, None] * tangent
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    weight = _bump(base.progress, scenario.obstacle_centre, scenario.obstacle_width)
+    p = base.p + scenario.obstacle_offset_m * weight[:, None] * normal
+    return TargetPath(progress=base.progress, p=p, q=base.q)
+
+
+def held_tool_path(
+    absolute: TargetPath, station: DualLwrScenario, arm: int
+) -> TargetPath:
+    """The held tool's intended path: the inverse map of the absolute one
+    with the held relative pose (:func:`relative_pose`)."""
+    p_r, q_r = relative_pose(station)
+    p = np.empty_like(absolute.p)
+    q = np.empty_like(absolute.q)
+    for k in range(absolute.progress.size):
+        p1, q1, p2, q2 = arm_poses(absolute.p[k], absolute.q[k], p_r, q_r)
+        p[k], q[k] = (p1, q1) if arm == 1 else (p2, q2)
+    return TargetPath(progress=absolute.progress, p=p, q=q)
+
+
+def _pole_legs(passes):
+    legs, pass_of_leg = [], []
+    for index, legs_of_pass in enumerate(passes):
+        for to, speed in legs_of_pass:
+            legs.append(Leg(to=float(to), speed=float(speed)))
+            pass_of_leg.append(index)
+    if not legs:
+        raise ValueError("the session needs at least one pass")
+    return legs, pass_of_leg
+
+
+@dataclass
+class DualLwrPolesResult:
+    """Everything a ``dual-lwr-poles`` session produced."""
+
+    metrics: dict
+    initial_policy: CartesianDmp
+    refined_policy: CartesianDmp
+    target: TargetPath
+    logs: dict
+    snapshots: list
+    station: DualLwrStation
+    insertion_logs: dict | None = None
+
+
+def relative_errors(logs) -> dict:
+    """The relative pose error over the logs: arrays by name [m, rad].
+
+    ``lateral`` |e_p| across the pole axis (x, y of frame 1), ``axial``
+    |e_p,z|, ``position`` |e_p|, ``tilt`` |e_r| across the axis (the angle
+    between the pole's and the socket's axes), ``angle`` |e_r|.
+    """
+    e = logs["relative_error"].data()
+    return {
+        "lateral": np.linalg.norm(e[3:5], axis=0),
+        "axial": np.abs(e[5]),
+        "position": np.linalg.norm(e[3:6], axis=0),
+        "tilt": np.linalg.norm(e[0:2], axis=0),
+        "angle": np.linalg.norm(e[0:3], axis=0),
+    }
+
+
+def _window_max(times, values, start, end) -> float:
+    window = (times > start) & (times <= end)
+    return float(values[window].max()) if np.any(window) else 0.0
+
+
+def _relative_metrics(times, errors, start, end, station: DualLwrScenario) -> dict:
+    lateral = _window_max(times, errors["lateral"], start, end)
+    tilt = _window_max(times, errors["tilt"], start, end)
+    return {
+        "relative_lateral_error_max_m": lateral,
+        "relative_axial_error_max_m": _window_max(times, errors["axial"], start, end),
+        "relative_position_error_max_m": _window_max(
+            times, errors["position"], start, end
+        ),
+        "relative_tilt_error_max_rad": tilt,
+        "relative_angle_error_max_rad": _window_max(times, errors["angle"], start, end),
+        "relative_within_tolerance": bool(
+            lateral < station.relative_position_tolerance_m
+            and tilt < station.relative_angle_tolerance_rad
+        ),
+    }
+
+
+def run_dual_lwr_poles(
+    scenario: DualLwrPolesScenario | None = None,
+    out_dir=None,
+    quick: bool = False,
+) -> DualLwrPolesResult:
+    """Run the session: passes of kinesthetic refinement of the absolute path.
+
+    Args:
+        scenario: the session (defaults if None).
+        out_dir: if given, :func:`write_outputs` writes there.
+        quick: run ``quick_passes`` instead of ``passes`` (tests, CI).
+    """
+    scenario = DualLwrPolesScenario() if scenario is None else scenario
+    wall_start = time.perf_counter()
+    passes = scenario.quick_passes if quick else scenario.passes
+    station_scenario = dataclasses.replace(
+        scenario.station,
+        learning_fraction=scenario.learning_fraction,
+        regressor=scenario.regressor,
+        gamma=scenario.gamma,
+    )
+    policy, _ = fit_policies(station_scenario)
+    target = intended_absolute_path(policy, scenario)
+    legs, pass_of_leg = _pole_legs(passes)
+    operator = HumanOperator(
+        held_tool_path(target, station_scenario, scenario.held_arm),
+        legs,
+        scenario.operator,
+        time_step=OPERATOR_TIME_STEP,
+        feel_tangent=scenario.operator_feels_tangent,
+    )
+    station = make_dual_lwr_station(
+        station_scenario,
+        operator=operator,
+        held_arm=scenario.held_arm,
+        absolute_policy=policy,
+    )
+    simulator = Simulator(station.diagram)
+    root = simulator.get_mutable_context()
+    station.plant.SetPositions(
+        station.plant.GetMyMutableContextFromRoot(root), station.q0
+    )
+    stack_context = station.stack.GetMyContextFromRoot(root)
+    operator_context = operator.GetMyContextFromRoot(root)
+    simulator.Initialize()
+    build_wall = time.perf_counter() - wall_start
+
+    snapshots = [{"time": 0.0, "policy": policy, "wall": 0.0}]
+    clock = {"pass_wall": time.perf_counter()}
+
+    def pass_ended():
+        now = time.perf_counter()
+        snapshots.append(
+            {
+                "time": root.get_time(),
+                "policy": station.stack.refined_policy(stack_context),
+                "wall": now - clock["pass_wall"],
+            }
+        )
+        clock["pass_wall"] = now
+
+    simulate_start = time.perf_counter()
+    run_pass_plan(
+        lambda dt: simulator.AdvanceTo(root.get_time() + dt),
+        lambda: int(operator.get_leg_output_port().Eval(operator_context)[0]),
+        pass_of_leg,
+        keep_going=lambda: root.get_time() < scenario.max_session_time,
+        on_pass_end=pass_ended,
+    )
+    simulate_wall = time.perf_counter() - simulate_start
+    session_end = root.get_time()
+    metrics_start = time.perf_counter()
+    logs = {name: logger.FindLog(root) for name, logger in station.loggers.items()}
+    refined = station.stack.refined_policy(stack_context)
+
+    times = logs["relative_error"].sample_times()
+    errors = relative_errors(logs)
+    contact = np.linalg.norm(logs["contact"].data(), axis=0)
+    hand = np.linalg.norm(logs["hand"].data()[3:6], axis=0)
+    metrics = {
+        "scenario": json.loads(json.dumps(dataclasses.asdict(scenario), default=str)),
+        "quick": bool(quick),
+        "tolerances": {
+            "relative_lateral_m": station_scenario.relative_position_tolerance_m,
+            "relative_tilt_rad": station_scenario.relative_angle_tolerance_rad,
+        },
+    }
+    metrics["passes"] = []
+    previous = 0.0
+    for index, snapshot in enumerate(snapshots):
+        entry = policy_error(snapshot["policy"], target)
+        if index > 0:
+            end = snapshot["time"]
+            entry.update(
+                _relative_metrics(times, errors, previous, end, station_scenario)
+            )
+            duration = end - previous
+            entry.update(
+                {
+                    "max_contact_force_N": _window_max(times, contact, previous, end),
+                    "max_hand_force_N": _window_max(times, hand, previous, end),
+                    "duration_s": duration,
+                    "realtime_factor": duration / snapshot["wall"],
+                }
+            )
+            previous = end
+        metrics["passes"].append(entry)
+    session = _relative_metrics(times, errors, 0.0, session_end, station_scenario)
+    session.update(
+        {
+            "max_contact_force_N": float(contact.max()),
+            "max_hand_force_N": float(hand.max()),
+            "saturated_steps": int(
+                np.count_nonzero(logs["saturated_1"].data())
+                + np.count_nonzero(logs["saturated_2"].data())
+            ),
+            "finite": bool(all(np.isfinite(log.data()).all() for log in logs.values())),
+            "passes_completed": len(snapshots) - 1,
+        }
+    )
+    first, last = metrics["passes"][0], metrics["passes"][-1]
+    session["absolute_rms_reduction"] = (
+        1.0 - last["position_rms_m"] / first["position_rms_m"]
+    )
+    metrics["session"] = session
+    metrics_wall = time.perf_counter() - metrics_start
+    insertion_logs = None
+    simulated = session_end
+    insertion_wall = 0.0
+    if scenario.insertion_depth_m > 0.0:
+        start = time.perf_counter()
+        metrics["insertion"], insertion_logs = insert_poles(scenario, refined)
+        insertion_wall = time.perf_counter() - start
+        simulated += metrics["insertion"]["duration_s"]
+    metrics["simulation"] = {
+        "simulated_time_s": simulated,
+        "wall_time_s": time.perf_counter() - wall_start,
+        "build_wall_s": build_wall,
+        "simulate_wall_s": simulate_wall,
+        "metrics_wall_s": metrics_wall,
+        "insertion_wall_s": insertion_wall,
+        "realtime_factor": session_end / simulate_wall,
+    }
+    result = DualLwrPolesResult(
+        metrics=metrics,
+        initial_policy=policy,
+        refined_policy=refined,
+        target=target,
+        logs=logs,
+        snapshots=snapshots,
+        station=station,
+        insertion_logs=insertion_logs,
+    )
+    if out_dir is not None:
+        write_outputs(result, out_dir)
+    return result
+
+
+def insertion_demonstration(
+    station: DualLwrScenario,
+    depth: float,
+    duration: float,
+    lateral_offset_m: float = 0.0,
+):
+    """X_12 of the insertion: (t, p_r (K, 3), q_r (K, 4)).
+
+    The socket's mouth comes from ``gap`` before the pole tip to ``depth``
+    behind it along the common axis, minimum jerk, the rotation the
+    identity throughout; ``lateral_offset_m`` shifts the whole motion along
+    x of frame 1 (a misaligned pair, for the check that contact is real).
+    """
+    t = np.arange(0.0, duration + 1e-3, 2e-3)
+    sigma = _minimum_jerk(t, duration)
+    p_r, q_r = relative_pose(station)
+    p = np.tile(p_r, (t.size, 1))
+    p[:, 0] += lateral_offset_m
+    p[:, 2] = station.gap + (-depth - station.gap) * sigma
+    return t, p, np.tile(q_r, (t.size, 1))
+
+
+def _hold_policy(policy: CartesianDmp, station: DualLwrScenario) -> CartesianDmp:
+    """A CDMP that rests where ``policy`` ends (its end pose)."""
+    p_end, q_end = policy.end_pose(1)
+    t = np.arange(0.0, station.duration + 1e-3, 2e-2)
+    return CartesianDmp.fit(
+        t,
+        np.tile(p_end, (t.size, 1)),
+        np.tile(q_end, (t.size, 1)),
+        num_kernels=station.num_kernels,
+    )
+
+
+def insert_poles(
+    scenario: DualLwrPolesScenario,
+    policy: CartesianDmp,
+    *,
+    lateral_offset_m: float = 0.0,
+    duration: float | None = None,
+) -> tuple[dict, dict]:
+    """Push the pole into the socket where ``policy`` ends the carry.
+
+    A fresh station: the absolute stack holds the end pose of ``policy``
+    (a CDMP resting there; nobody pushes, so eq (23) keeps nu = 0), the
+    relative CDMP runs :func:`insertion_demonstration` at nu = 1 on its own
+    clock.  Returns (metrics, logs): ``depth_m`` (the tip's depth beyond
+    the socket's mouth at the end, measured), ``required_depth_m``
+    (``insertion_depth_m`` - 2 mm), ``lateral_offset_m`` (the tip from the
+    socket's axis at the end), ``max_contact_force_N``, ``force_limit_N``,
+    ``success``, ``duration_s``, ``realtime_factor``.
+
+    ``lateral_offset_m`` misaligns the insertion (:func:`insertion_demonstration`);
+    ``duration`` overrides the simulated time (default the insertion's
+    tau plus ``insertion_settle_s``).
+    """
+    station_scenario = scenario.station
+    t, p, q = insertion_demonstration(
+        station_scenario,
+        scenario.insertion_depth_m,
+        scenario.insertion_duration_s,
+        lateral_offset_m,
+    )
+    relative = CartesianDmp.fit(t, p, q, num_kernels=station_scenario.num_kernels)
+    station = make_dual_lwr_station(
+        station_scenario,
+        absolute_policy=_hold_policy(policy, station_scenario),
+        relative_policy=relative,
+        relative_nu=1.0,
+    )
+    simulator = Simulator(station.diagram)
+    root = simulator.get_mutable_context()
+    station.plant.SetPositions(
+        station.plant.GetMyMutableContextFromRoot(root), station.q0
+    )
+    simulator.Initialize()
+    if duration is None:
+        duration = scenario.insertion_duration_s + scenario.insertion_settle_s
+    wall = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - wall
+    logs = {name: logger.FindLog(root) for name, logger in station.loggers.items()}
+    p_r = logs["p_r"].data()
+    contact = np.linalg.norm(logs["contact"].data(), axis=0)
+    depth = float(-p_r[2, -1])
+    required = scenario.insertion_depth_m - 2e-3
+    max_force = float(contact.max())
+    metrics = {
+        "depth_m": depth,
+        "required_depth_m": required,
+        "lateral_offset_m": float(np.linalg.norm(p_r[0:2, -1])),
+        "max_contact_force_N": max_force,
+        "force_limit_N": scenario.insertion_force_limit_N,
+        "finite": bool(all(np.isfinite(log.data()).all() for log in logs.values())),
+        "success": bool(
+            depth >= required and max_force < scenario.insertion_force_limit_N
+        ),
+        "duration_s": duration,
+        "realtime_factor": duration / wall,
+    }
+    return metrics, logs
+
+
+def write_outputs(result: DualLwrPolesResult, out_dir) -> list[Path]:
+    """metrics.json and the figure ``paths`` (PNG, PDF) under ``out_dir``."""
+    out = Path(out_dir)
+    written = [write_metrics(out / "metrics.json", result.metrics)]
+    written += plot_poles(result, out / "paths")
+    return written
+
+
+def plot_poles(result: DualLwrPolesResult, path_without_suffix) -> list[Path]:
+    """Original, refined and intended absolute paths; the relative error."""
+    import matplotlib.pyplot as plt
+
+    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+
+    tolerances = result.metrics["tolerances"]
+    policies = [("original", result.initial_policy, "--")]
+    policies += [
+        (f"after pass {i}", s["policy"], "-")
+        for i, s in enumerate(result.snapshots[1:], start=1)
+    ]
+    times = result.logs["relative_error"].sample_times()
+    errors = relative_errors(result.logs)
+    with paper_style():
+        figure, axes = plt.subplots(
+            2, 2, figsize=(DOUBLE_COLUMN_WIDTH, 4.6), layout="constrained"
+        )
+        for ax, (i, j) in zip(axes[0], ((0, 2), (1, 2))):
+            ax.plot(
+                result.target.p[:, i],
+                result.target.p[:, j],
+                color="k",
+                lw=2.5,
+                alpha=0.35,
+                label="intended",
+            )
+            for index, (label, policy, style) in enumerate(policies):
+                rollout = policy.rollout(ROLLOUT_STEP, 1.0, duration=policy.tau)
+                ax.plot(
+                    rollout.p[:, i],
+                    rollout.p[:, j],
+                    ls=style,
+                    color=f"C{index % 8}",
+                    label=label,
+                )
+            ax.set_xlabel("xyz"[i] + " of the absolute frame [m]")
+            ax.set_ylabel("z of the absolute frame [m]")
+            ax.set_aspect("equal", adjustable="datalim")
+        axes[0, 0].legend(loc="best")
+        ax_p, ax_r = axes[1]
+        ax_p.plot(times, 1e3 * errors["lateral"], label="lateral (across the axis)")
+        ax_p.plot(times, 1e3 * errors["axial"], label="axial", lw=0.8)
+        ax_p.axhline(
+            1e3 * tolerances["relative_lateral_m"],
+            color="k",
+            ls=":",
+            lw=0.8,
+            label="tolerance (clearance)",
+        )
+        ax_p.set_ylabel("relative position error [mm]")
+        ax_r.plot(times, 1e3 * errors["tilt"], label="tilt (across the axis)")
+        ax_r.plot(times, 1e3 * errors["angle"], label="total", lw=0.8)
+        ax_r.axhline(
+            1e3 * tolerances["relative_tilt_rad"],
+            color="k",
+            ls=":",
+            lw=0.8,
+            label="tolerance (clearance / depth)",
+        )
+        ax_r.set_ylabel("relative angle error [mrad]")
+        for ax in (ax_p, ax_r):
+            ax.set_xlabel("time [s]")
+            ax.legend(loc="upper right")
+            for snapshot in result.snapshots[1:]:
+                ax.axvline(snapshot["time"], color="0.5", lw=0.8, ls=":")
+        return save_figure(figure, path_without_suffix)
+
+
 __all__ = [
     "LWR_GAINS",
+    "DualLwrPolesResult",
+    "DualLwrPolesScenario",
     "DualLwrRun",
     "DualLwrScenario",
     "DualLwrStation",
     "Push",
     "carry_demonstration",
     "fit_policies",
+    "held_tool_path",
+    "insert_poles",
+    "insertion_demonstration",
+    "intended_absolute_path",
     "make_dual_lwr_station",
+    "relative_errors",
     "relative_pose",
+    "run_dual_lwr_poles",
     "simulate_dual_lwr",
     "solve_start_configuration",
+    "write_outputs",
 ]

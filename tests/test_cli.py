@@ -160,3 +160,15 @@ def test_figures_takes_its_options(capsys):
         main(["figures", "--out", "figs", "--only", "bogus"])
     assert exit_info.value.code == 2
     assert "pih_paths" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "flag", [["--no-velocity-pass"], ["--displacement", "d_normal"]], ids=str
+)
+def test_a_flag_the_scenario_cannot_use_is_an_error(flag, tmp_path, capsys):
+    # dual-lwr-poles has no velocity pass, and its displacement is fixed by
+    # its variant (c): the flag is refused by name before anything runs.
+    argv = ["simulate", "dual-lwr-poles", "--out", str(tmp_path), *flag]
+    assert main(argv) != 0
+    assert flag[0] in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

@@ -1,0 +1,154 @@
+"""The ``dual-lwr-poles`` scenario: refining the absolute path of the pole pair.
+
+The session is the shortened one (``quick=True``: over the obstacle and
+back, two passes turning at progress 0.85 and 0.15, about 11 s simulated),
+then the insertion (2.5 s): 60-70 s of wall time on the shared 2-core
+machine; the misaligned insertion adds 1.2 s simulated (about 7 s).
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from kinrefine.diagrams.dual_lwr import (
+    DualLwrPolesScenario,
+    fit_policies,
+    held_tool_path,
+    insert_poles,
+    intended_absolute_path,
+    relative_pose,
+    run_dual_lwr_poles,
+)
+from kinrefine.systems.dual_arm import absolute_relative_poses
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dual_lwr_poles")
+    result = run_dual_lwr_poles(out_dir=out, quick=True)
+    return result, out
+
+
+def test_intended_path_clears_the_obstacle_and_keeps_the_ends():
+    scenario = DualLwrPolesScenario()
+    policy, _ = fit_policies(scenario.station)
+    target = intended_absolute_path(policy, scenario)
+    base = policy.rollout(1e-3, 1.0)
+    offset = np.linalg.norm(target.p - base.p[: target.progress.size], axis=1)
+    # The bump peaks at its centre with the full offset (to the knot spacing
+    # of the 1 ms rollout, far below a micrometre there) and is zero
+    # outside centre +- width / 2 = [0.2, 0.8].
+    assert offset.max() == pytest.approx(scenario.obstacle_offset_m, abs=1e-6)
+    outside = (target.progress < 0.2) | (target.progress > 0.8)
+    assert offset[outside].max() < 1e-12
+    # The held tool's path is the same absolute path under the held
+    # relative pose: the forward map returns it to round-off.
+    tool = held_tool_path(target, scenario.station, 1)
+    other = held_tool_path(target, scenario.station, 2)
+    p_r, _ = relative_pose(scenario.station)
+    for k in range(0, target.progress.size, 97):
+        p_a, q_a, p_12, _ = absolute_relative_poses(
+            tool.p[k], tool.q[k], other.p[k], other.q[k]
+        )
+        np.testing.assert_allclose(p_a, target.p[k], atol=1e-12)
+        np.testing.assert_allclose(p_12, p_r, atol=1e-12)
+        assert 1.0 - abs(float(np.dot(q_a, target.q[k]))) < 1e-12
+
+
+def test_absolute_path_error_falls(session):
+    result, _ = session
+    passes = result.metrics["passes"]
+    print([(p["position_rms_m"], p["position_max_m"]) for p in passes])
+    assert result.metrics["session"]["passes_completed"] == 2
+    first, last = passes[0], passes[-1]
+    # Measured 11.2 -> 4.3 -> 1.5 mm RMS (87 %), 30 -> 3.6 mm max.  The
+    # session is deterministic (seeded hand noise); the margins cover the
+    # round-off differences between the stack's backends and BLAS builds,
+    # not a different behaviour.
+    assert first["position_rms_m"] == pytest.approx(0.0112, abs=2e-4)
+    assert last["position_rms_m"] < 0.25 * first["position_rms_m"]
+    assert last["position_max_m"] < 0.2 * first["position_max_m"]
+    # The orientation, which the operator wants unchanged, stays within a
+    # quarter of a degree of the intended one at the nearest position
+    # (3.9 mrad RMS measured; 6.1 before, where the nearest position of
+    # the displaced path belongs to another progress).
+    assert last["orientation_rms_rad"] < 4.4e-3
+
+
+def test_relative_pose_stays_within_tolerance(session):
+    result, _ = session
+    metrics = result.metrics
+    tolerances = metrics["tolerances"]
+    # The socket's radial clearance (0.5 mm) and clearance / depth
+    # (12.5 mrad), module docstring of kinrefine.diagrams.dual_lwr.
+    assert tolerances["relative_lateral_m"] == pytest.approx(0.5e-3)
+    assert tolerances["relative_tilt_rad"] == pytest.approx(0.0125)
+    for entry in metrics["passes"][1:]:
+        print(entry)
+        assert entry["relative_within_tolerance"]
+        assert entry["relative_lateral_error_max_m"] < tolerances["relative_lateral_m"]
+        assert entry["relative_tilt_error_max_rad"] < tolerances["relative_tilt_rad"]
+        # Stricter than the tolerance argument needs: the whole position
+        # error (axial too) and the whole angle (about the pole axis too).
+        assert entry["relative_position_error_max_m"] < tolerances["relative_lateral_m"]
+        assert entry["relative_angle_error_max_rad"] < tolerances["relative_tilt_rad"]
+        # The hand really guided the pair (a firm push, 16-19 N measured),
+        # and the pole tip, 30 mm before the socket, never touched it.
+        assert entry["max_hand_force_N"] > 10.0
+        assert entry["max_contact_force_N"] == 0.0
+        assert entry["realtime_factor"] > 0.0
+
+
+def test_nothing_is_nan_and_outputs_are_written(session):
+    result, out = session
+    session_metrics = result.metrics["session"]
+    assert session_metrics["finite"]
+    assert session_metrics["saturated_steps"] == 0
+    for log in result.logs.values():
+        assert np.isfinite(log.data()).all()
+    written = json.loads((out / "metrics.json").read_text())
+    assert len(written["passes"]) == 3
+    for key in (
+        "position_rms_m",
+        "position_max_m",
+        "relative_lateral_error_max_m",
+        "relative_tilt_error_max_rad",
+        "max_contact_force_N",
+        "duration_s",
+        "realtime_factor",
+    ):
+        assert all(np.isfinite(p[key]) for p in written["passes"][1:]), key
+    assert all(
+        np.isfinite(v) for v in written["simulation"].values() if isinstance(v, float)
+    )
+    for suffix in ("png", "pdf"):
+        assert (out / f"paths.{suffix}").stat().st_size > 1000
+
+
+def test_the_refined_pair_inserts_the_pole(session):
+    result, _ = session
+    insertion = result.metrics["insertion"]
+    print(insertion)
+    assert insertion["finite"]
+    assert insertion["success"]
+    # 20 mm commanded; the relative coordinates are stiff (3e4 N/m) and
+    # nothing pushes, so the measured depth is the commanded one to well
+    # below a millimetre, and the tip stays on the socket's axis, far inside
+    # the 0.5 mm clearance: no contact at all.
+    assert insertion["depth_m"] == pytest.approx(0.02, abs=2e-4)
+    assert insertion["lateral_offset_m"] < 0.05e-3
+    assert insertion["max_contact_force_N"] == 0.0
+
+
+def test_a_misaligned_pair_meets_the_rim():
+    # The check that the socket's contact is real: 1 mm off the axis (twice
+    # the clearance) the tip lands on the rim at about 1.1 s (79 N measured)
+    # and does not reach the required depth.
+    scenario = DualLwrPolesScenario()
+    policy, _ = fit_policies(scenario.station)
+    metrics, _ = insert_poles(scenario, policy, lateral_offset_m=1e-3, duration=1.2)
+    print(metrics)
+    assert metrics["finite"]
+    assert metrics["max_contact_force_N"] > scenario.insertion_force_limit_N
+    assert not metrics["success"]
