@@ -217,9 +217,15 @@ def command_simulate(args) -> int:
         raise ValueError(
             f"give a scenario name ({', '.join(SCENARIO_NAMES)}) or --scenario FILE"
         )
+    elif args.scenario in PANDA_SCENARIOS:
+        kind = args.scenario
+        scenario = _panda_module(kind)[1]()
     elif args.scenario in ROBOT_SCENARIOS:
         if args.replay:
-            raise ValueError("--replay is available for the point scenario only")
+            raise ValueError(
+                "--replay is available for the point scenario only, and for "
+                f"{', '.join(PANDA_SCENARIOS)}; {args.scenario} has none yet"
+            )
         return ROBOT_SCENARIOS[args.scenario](args)
     elif args.scenario == "point":
         kind = "point"
@@ -229,8 +235,9 @@ def command_simulate(args) -> int:
             f"scenario must be one of {', '.join(SCENARIO_NAMES)}, "
             f"got {args.scenario!r}"
         )
-    runners = {"point": _simulate_point}
-    return runners[kind](_with_overrides(scenario, args), args)
+    if kind in PANDA_SCENARIOS:
+        return _simulate_panda(kind, _robot_scenario_options(scenario, args), args)
+    return _simulate_point(_with_overrides(scenario, args), args)
 
 
 def _with_overrides(scenario, args):
@@ -330,26 +337,67 @@ def _simulate_point(scenario, args) -> int:
     return 0
 
 
-def _simulate_panda_pih(args) -> int:
-    from kinrefine.diagrams.panda_refinement import (
-        PandaPihScenario,
-        run_panda_pih,
-        write_outputs,
+PANDA_SCENARIOS = {
+    "panda-pih": ("kinrefine.diagrams.panda_refinement", "PandaPihScenario"),
+    "panda-grinding": ("kinrefine.diagrams.panda_grinding", "PandaGrindingScenario"),
+}
+"""The Panda scenarios, run from their scenario dataclass (a scenario
+file's, or the default), with ``--replay``: kind -> (module, dataclass)."""
+
+
+def _panda_module(kind):
+    """(module, scenario dataclass) of the Panda scenario ``kind``."""
+    import importlib
+
+    module_name, class_name = PANDA_SCENARIOS[kind]
+    module = importlib.import_module(module_name)
+    return module, getattr(module, class_name)
+
+
+def _simulate_panda(kind, scenario, args) -> int:
+    """Run a Panda scenario: scenario.yaml, metrics, figures and, with
+    ``--replay``, the Meshcat replay (OUT/replay.html)."""
+    import dataclasses
+
+    from kinrefine.diagrams.scenario_files import dump_scenario
+
+    # Rebuilt, so that the dataclass validates the flags' changes.
+    scenario = dataclasses.replace(scenario)
+    module, _ = _panda_module(kind)
+    out = Path(args.out)
+    if kind == "panda-pih":
+        result = module.run_panda_pih(scenario)
+    else:
+        result = module.run_panda_grinding(scenario)
+    written = [dump_scenario(scenario, out / "scenario.yaml")]
+    if args.replay:
+        from kinrefine.analysis.replay import write_robot_replay
+
+        replay, statistics = write_robot_replay(
+            result, out / "replay.html", fps=args.replay_fps
+        )
+        written.append(replay)
+        print(
+            f"replay at {args.replay_fps:g} fps: {statistics['frames']} frames, "
+            f"{replay.stat().st_size / 1e6:.1f} MB, built in "
+            f"{statistics['seconds']:.1f} s ({replay})"
+        )
+    if kind == "panda-pih":
+        return _report_panda_pih(result, module.write_outputs, written, args)
+    return _report_robot_scenario(
+        kind, result, module.write_outputs, args, written=written
     )
 
-    scenario = PandaPihScenario()
-    if args.learning_fraction is not None:
-        scenario.learning_fraction = args.learning_fraction
-    if args.passes is not None:
-        if args.passes < 0:
-            raise ValueError(f"--passes must be >= 0, got {args.passes}")
-        scenario.passes = scenario.passes[: args.passes]
-    if args.no_velocity_pass:
-        scenario.velocity_profile = []
-    if args.displacement is not None:
-        scenario.displacement = args.displacement
-    result = run_panda_pih(scenario)
-    written = write_outputs(result, Path(args.out))
+
+def _simulate_panda_pih(args) -> int:
+    from kinrefine.diagrams.panda_refinement import PandaPihScenario
+
+    scenario = _robot_scenario_options(PandaPihScenario(), args)
+    return _simulate_panda("panda-pih", scenario, args)
+
+
+def _report_panda_pih(result, write_outputs, written, args) -> int:
+    written = [*written, *write_outputs(result, Path(args.out))]
     metrics = result.metrics
     first, last = metrics["passes"][0], metrics["passes"][-1]
     replay = metrics["final_replay"]
@@ -390,15 +438,10 @@ def _robot_scenario_options(scenario, args):
 
 
 def _simulate_panda_grinding(args) -> int:
-    from kinrefine.diagrams.panda_grinding import (
-        PandaGrindingScenario,
-        run_panda_grinding,
-        write_outputs,
-    )
+    from kinrefine.diagrams.panda_grinding import PandaGrindingScenario
 
     scenario = _robot_scenario_options(PandaGrindingScenario(), args)
-    result = run_panda_grinding(scenario)
-    return _report_robot_scenario("panda-grinding", result, write_outputs, args)
+    return _simulate_panda("panda-grinding", scenario, args)
 
 
 def _simulate_dual_lwr_poles(args) -> int:
@@ -425,8 +468,8 @@ def _simulate_ur10_assembly(args) -> int:
     return _report_robot_scenario("ur10-assembly", result, write_outputs, args)
 
 
-def _report_robot_scenario(name, result, write_outputs, args) -> int:
-    written = write_outputs(result, Path(args.out))
+def _report_robot_scenario(name, result, write_outputs, args, written=()) -> int:
+    written = [*written, *write_outputs(result, Path(args.out))]
     passes = result.metrics["passes"]
     print(
         f"{name}: position RMS {passes[0]['position_rms_m'] * 1e3:.2f} -> "
@@ -512,7 +555,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         default=None,
         help="scenario YAML file, or the name of a shipped one (point_a, point_b, "
-        "point_c; models/scenarios/); the other options override it",
+        "point_c, panda_pih, panda_grinding; models/scenarios/); the other "
+        "options override it",
     )
     simulate.add_argument(
         "--variant",
@@ -546,7 +590,8 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--replay",
         action="store_true",
-        help="also write OUT/replay.html, a self-contained Meshcat replay (point)",
+        help="also write OUT/replay.html, a self-contained Meshcat replay "
+        "(point, panda-pih, panda-grinding)",
     )
     simulate.add_argument(
         "--replay-fps",

@@ -1,5 +1,20 @@
 """Meshcat replays of a refinement session as one self-contained HTML file.
 
+Robot scenarios (:func:`robot_replay_html`: ``panda-pih``,
+``panda-grinding``) draw the station's own SceneGraph, its illustration
+geometry (the arm, the tool, the hole or the shoe) through Drake's
+``MeshcatVisualizer``, after the simulation: a plant of the same scene is
+posed from the logged joint angles at each frame while Meshcat records
+(``Meshcat.StartRecording``), so the simulation itself runs without a
+visualizer and its realtime factor is unchanged.  The paths and the
+Frenet-Serret triad are drawn as for the point scenario.  The arm is drawn
+with its collision meshes (``light_robot``): the Panda's visual COLLADA
+meshes would put 13.6 MB into every page, the STL collision meshes (as
+OBJ) 0.3 MB.  Measured on the default sessions: ``panda-pih`` 3.4 MB at 5
+fps and 4.5 MB at 15 fps, ``panda-grinding`` 3.2 and 4.0 MB (about 2.3 kB
+a frame over the 2.5 MB of viewer and scene); building a page takes about
+1 ms a frame.
+
 The point scenario has no robot arm and no SceneGraph to visualize, so the
 replay is drawn directly: the tool body, the Frenet-Serret frame at the
 desired pose (a triad whose pose follows the logged R_WF), the desired
@@ -153,6 +168,324 @@ def point_replay_html(
     return meshcat.StaticHtml()
 
 
+REPLAY_GAP_S = 1.0
+"""Seconds the replay holds the last frame of one part (the session, a
+replay of a policy) before the next starts."""
+
+
+ROBOT_COLOUR = Rgba(0.92, 0.92, 0.94, 1.0)
+"""The robot's links in a light replay (a Panda's white)."""
+
+
+def _stl_as_obj(path) -> str:
+    """A binary or ASCII STL file's triangles as Wavefront OBJ text (Meshcat
+    draws OBJ, not STL)."""
+    from pathlib import Path
+
+    data = Path(path).read_bytes()
+    count = int.from_bytes(data[80:84], "little") if len(data) >= 84 else -1
+    if len(data) == 84 + 50 * count:
+        record = np.dtype(
+            [("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attribute", "<u2")]
+        )
+        vertices = np.frombuffer(data, dtype=record, count=count, offset=84)["v"]
+    else:
+        numbers = [
+            line.split()[1:4]
+            for line in data.decode("ascii", "replace").splitlines()
+            if line.strip().startswith("vertex")
+        ]
+        vertices = np.asarray(numbers, dtype=float).reshape(-1, 3, 3)
+    lines = [f"v {x:.5g} {y:.5g} {z:.5g}" for x, y, z in vertices.reshape(-1, 3)]
+    lines += [f"f {3 * k + 1} {3 * k + 2} {3 * k + 3}" for k in range(len(vertices))]
+    return "\n".join(lines) + "\n"
+
+
+def _collision_mesh_of(visual_path):
+    """The collision mesh beside a visual mesh in the example-robot-data
+    layout (``meshes/visual/link1.dae`` -> ``meshes/collision/link1.stl``),
+    or None."""
+    from pathlib import Path
+
+    visual = Path(visual_path)
+    if visual.parent.name != "visual":
+        return None
+    candidate = visual.parent.parent / "collision" / f"{visual.stem}.stl"
+    return candidate if candidate.is_file() else None
+
+
+def _draw_robot_with_collision_meshes(plant, scene_graph, instance) -> int:
+    """Replace each visual mesh of ``instance``'s bodies whose collision
+    mesh lies beside it (:func:`_collision_mesh_of`) by that coarser mesh
+    (as OBJ, coloured :data:`ROBOT_COLOUR`), in ``scene_graph``'s model
+    before the diagram is built; returns how many were replaced."""
+    from pydrake.common import MemoryFile
+    from pydrake.geometry import (
+        GeometryInstance,
+        IllustrationProperties,
+        InMemoryMesh,
+        Mesh,
+        Role,
+    )
+
+    inspector = scene_graph.model_inspector()
+    source = plant.get_source_id()
+    replaced = 0
+    for body_index in plant.GetBodyIndices(instance):
+        frame = plant.GetBodyFrameIdOrThrow(body_index)
+        for geometry in inspector.GetGeometries(frame, Role.kIllustration):
+            shape = inspector.GetShape(geometry)
+            if not isinstance(shape, Mesh) or shape.source().is_in_memory():
+                continue
+            stl = _collision_mesh_of(shape.source().path())
+            if stl is None:
+                continue
+            name = inspector.GetName(geometry)
+            obj = MemoryFile(_stl_as_obj(stl), ".obj", f"{stl.stem}.obj")
+            light = GeometryInstance(
+                inspector.GetPoseInFrame(geometry),
+                Mesh(InMemoryMesh(mesh_file=obj), shape.scale3()),
+                f"{name}_light",
+            )
+            properties = IllustrationProperties()
+            properties.AddProperty("phong", "diffuse", ROBOT_COLOUR)
+            light.set_illustration_properties(properties)
+            scene_graph.RemoveRole(source, geometry, Role.kIllustration)
+            scene_graph.RegisterGeometry(source, frame, light)
+            replaced += 1
+    return replaced
+
+
+def make_translucent(plant, scene_graph, body, alpha: float) -> None:
+    """Set the opacity of ``body``'s illustration geometry to ``alpha``, in
+    ``scene_graph``'s model before the diagram is built (the grinding
+    replay's shoe: the intended path lies inside it)."""
+    from pydrake.geometry import IllustrationProperties, Role
+
+    inspector = scene_graph.model_inspector()
+    source = plant.get_source_id()
+    frame = plant.GetBodyFrameIdOrThrow(body.index())
+    for geometry in inspector.GetGeometries(frame, Role.kIllustration):
+        old = inspector.GetIllustrationProperties(geometry)
+        colour = old.GetPropertyOrDefault("phong", "diffuse", Rgba(0.8, 0.8, 0.8, 1))
+        properties = IllustrationProperties(old)
+        properties.UpdateProperty(
+            "phong", "diffuse", Rgba(colour.r(), colour.g(), colour.b(), alpha)
+        )
+        # Removed and assigned anew: a replacement warns about visualizers.
+        scene_graph.RemoveRole(source, geometry, Role.kIllustration)
+        scene_graph.AssignRole(source, geometry, properties)
+
+
+def robot_replay_html(
+    build_scene,
+    parts,
+    paths: dict,
+    *,
+    fps: float = DEFAULT_REPLAY_FPS,
+    meshcat: Meshcat | None = None,
+    light_robot: bool = True,
+    camera_offset=(0.7, -0.8, 0.45),
+) -> tuple[str, dict]:
+    """The replay page of a robot scenario, keyed from logged joint states.
+
+    Args:
+        build_scene: ``build_scene(builder) -> (plant, scene_graph,
+            model_instance)``: adds the finalized MultibodyPlant and
+            SceneGraph of the station every part ran on (the robot's
+            positions are the first ones of its logged state ``q``).
+        parts: (label, logs) pairs played one after the other, the last
+            frame of each held :data:`REPLAY_GAP_S`; each ``logs`` has
+            ``q`` (the robot's state), ``cdmp`` (the stack's CDMP state:
+            the desired position) and ``frame`` (R_WF, column-major),
+            logged at the same times.
+        paths: name -> (K, 3) points of the lines to draw, names of
+            :data:`PATH_COLOURS`.
+        fps: frames per second (> 0): the logs are sampled at this rate.
+        meshcat: the Meshcat to draw in; None starts one here.
+        light_robot: draw the robot's links with their collision meshes
+            (the Panda's: 0.13 MB of STL) instead of the visual ones (10 MB
+            of COLLADA, 13.6 MB in the page); the tool and the environment
+            keep their illustration geometry and colours.
+        camera_offset: the camera from the paths' centre, which it looks at
+            [m].
+
+    Returns:
+        The self-contained HTML (``Meshcat.StaticHtml``) and statistics:
+        ``frames``, ``parts`` (label -> [start, end] time in the replay
+        [s]) and ``seconds`` (wall time to build the page).
+    """
+    import time
+
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+    from pydrake.systems.framework import DiagramBuilder
+
+    if not fps > 0.0:
+        raise ValueError(f"fps must be positive, got {fps!r}")
+    wall = time.perf_counter()
+    if meshcat is None:
+        meshcat = Meshcat()
+    root = "/replay"
+    meshcat.Delete(root)
+    meshcat.SetProperty("/Axes", "visible", False)
+    for name, points in paths.items():
+        meshcat.SetLine(
+            f"{root}/paths/{name}",
+            np.asarray(points, dtype=float).T,
+            line_width=3.0,
+            rgba=PATH_COLOURS[name],
+        )
+    add_triad(meshcat, f"{root}/fs_frame", length=0.06, radius=0.002)
+    meshcat.SetObject(f"{root}/desired", Sphere(0.005), Rgba(0.95, 0.75, 0.10, 1.0))
+
+    builder = DiagramBuilder()
+    plant, scene_graph, instance = build_scene(builder)
+    if light_robot:
+        _draw_robot_with_collision_meshes(plant, scene_graph, instance)
+    params = MeshcatVisualizerParams(
+        role=Role.kIllustration,
+        prefix="replay_scene",
+        publish_period=1.0 / fps,
+        delete_on_initialization_event=False,
+    )
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    vis_context = visualizer.GetMyContextFromRoot(context)
+    n = plant.num_positions(instance)
+
+    meshcat.StartRecording(
+        frames_per_second=fps, set_visualizations_while_recording=False
+    )
+    frame, spans = 0, {}
+    for index, (label, logs) in enumerate(parts):
+        times = logs["q"].sample_times()
+        q, cdmp, R_WF = logs["q"].data(), logs["cdmp"].data(), logs["frame"].data()
+        sample_times = np.arange(times[0], times[-1] + 0.5 / fps, 1.0 / fps)
+        indices = np.clip(np.searchsorted(times, sample_times), 0, times.size - 1)
+        hold = round(REPLAY_GAP_S * fps) if index + 1 < len(parts) else 0
+        start = frame
+        for i in [*indices, *[indices[-1]] * hold]:
+            # Mid-frame times: the recording floors t * fps to the frame.
+            t = (frame + 0.5) / fps
+            context.SetTime(t)
+            plant.SetPositions(plant_context, instance, q[:n, i])
+            visualizer.ForcedPublish(vis_context)
+            p_WD = np.asarray(cdmp[IDX.p, i], dtype=float)
+            meshcat.SetTransform(f"{root}/desired", RigidTransform(p_WD), t)
+            meshcat.SetTransform(f"{root}/fs_frame", _frame_pose(R_WF[:, i], p_WD), t)
+            frame += 1
+        spans[label] = [start / fps, frame / fps]
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+
+    everything = np.vstack([np.asarray(p, dtype=float) for p in paths.values()])
+    centre = 0.5 * (everything.min(axis=0) + everything.max(axis=0))
+    meshcat.SetCameraPose(centre + np.asarray(camera_offset, dtype=float), centre)
+    html = meshcat.StaticHtml()
+    return html, {
+        "frames": frame,
+        "parts": spans,
+        "seconds": time.perf_counter() - wall,
+    }
+
+
+def _policy_path(policy, time_step: float = 1e-3) -> np.ndarray:
+    return policy.rollout(time_step, 1.0).p
+
+
+def panda_pih_replay_html(result, *, fps: float = DEFAULT_REPLAY_FPS, meshcat=None):
+    """The replay of a ``panda-pih`` session
+    (:class:`~kinrefine.diagrams.panda_refinement.PandaPihResult`): the
+    failing attempt, the passes and the velocity pass, then the final
+    replay of the refined policy; the paths of the nominal tool-centre
+    point E (original, refined with the learned speed, intended).
+
+    Returns (html, statistics) as :func:`robot_replay_html`.
+    """
+    from kinrefine.diagrams.panda_refinement import add_pih_scene
+
+    if result.scenario is None:
+        raise ValueError("the result carries no scenario to rebuild the scene from")
+
+    def build_scene(builder):
+        scene = add_pih_scene(builder, result.scenario, result.initial_policy)
+        return scene["plant"], scene["scene_graph"], scene["robot"].model_instance
+
+    parts = [("session", result.logs), ("final replay", result.replay_logs)]
+    paths = {
+        "original": _policy_path(result.initial_policy),
+        "refined": _policy_path(result.final_policy),
+        "target": np.asarray(result.target.p),
+    }
+    # From the hole's side, in front of the arm: the descent unobstructed.
+    return robot_replay_html(
+        build_scene,
+        parts,
+        paths,
+        fps=fps,
+        meshcat=meshcat,
+        camera_offset=(0.35, -0.25, 0.15),
+    )
+
+
+def panda_grinding_replay_html(
+    result, *, fps: float = DEFAULT_REPLAY_FPS, meshcat=None
+):
+    """The replay of a ``panda-grinding`` session
+    (:class:`~kinrefine.diagrams.panda_grinding.PandaGrindingResult`), all
+    on the second shoe: the original policy's replay (too hard a grind),
+    the passes and the velocity pass, the final replay; the paths of E
+    (original, refined, intended).
+
+    Returns (html, statistics) as :func:`robot_replay_html`.
+    """
+    from kinrefine.diagrams.panda_grinding import add_grinding_scene
+
+    def build_scene(builder):
+        scene = add_grinding_scene(builder, result.scenario, "second")
+        plant, scene_graph = scene["plant"], scene["scene_graph"]
+        # The intended path lies the pressing depth (10 mm) inside the shoe.
+        make_translucent(plant, scene_graph, scene["shoe"].body, 0.55)
+        return plant, scene_graph, scene["robot"].model_instance
+
+    parts = []
+    if "initial_replay" in result.replay_logs:
+        parts.append(("original policy", result.replay_logs["initial_replay"]))
+    parts.append(("session", result.logs))
+    parts.append(("final replay", result.replay_logs["final_replay"]))
+    paths = {
+        "original": _policy_path(result.initial_policy),
+        "refined": _policy_path(result.final_policy),
+        "target": np.asarray(result.target.p),
+    }
+    # In front of the shoe, across the path (which runs along the world's y).
+    return robot_replay_html(
+        build_scene,
+        parts,
+        paths,
+        fps=fps,
+        meshcat=meshcat,
+        camera_offset=(0.3, -0.06, 0.28),
+    )
+
+
+def write_robot_replay(result, path, *, fps: float = DEFAULT_REPLAY_FPS):
+    """Write the replay of a ``panda-pih`` or ``panda-grinding`` result to
+    ``path`` (atomically); returns (path, statistics)."""
+    from kinrefine.diagrams.panda_grinding import PandaGrindingResult
+    from kinrefine.diagrams.panda_refinement import PandaPihResult
+
+    if isinstance(result, PandaPihResult):
+        html, statistics = panda_pih_replay_html(result, fps=fps)
+    elif isinstance(result, PandaGrindingResult):
+        html, statistics = panda_grinding_replay_html(result, fps=fps)
+    else:
+        raise TypeError(f"no robot replay for a {type(result).__name__}")
+    return atomic_write_text(path, html), statistics
+
+
 def write_point_replay(result, path, **options):
     """Write :func:`point_replay_html` to ``path`` (atomically); return it."""
     return atomic_write_text(path, point_replay_html(result, **options))
@@ -160,7 +493,13 @@ def write_point_replay(result, path, **options):
 
 __all__ = [
     "DEFAULT_REPLAY_FPS",
+    "REPLAY_GAP_S",
     "add_triad",
+    "make_translucent",
+    "panda_grinding_replay_html",
+    "panda_pih_replay_html",
     "point_replay_html",
+    "robot_replay_html",
     "write_point_replay",
+    "write_robot_replay",
 ]

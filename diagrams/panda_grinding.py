@@ -164,6 +164,12 @@ from kinrefine.diagrams.point_refinement import (
     policy_error,
     write_metrics,
 )
+from kinrefine.diagrams.scenario_files import (
+    check_integer,
+    check_knots,
+    check_number,
+    check_passes,
+)
 from kinrefine.models.environments import (
     DEFAULT_STIFFNESS,
     CurvedSurface,
@@ -209,6 +215,11 @@ SHOE_VARIANTS = ("first", "second")
 class PandaGrindingScenario:
     """The shoe-grinding transfer on the Panda.
 
+    The scenario file ``models/scenarios/panda_grinding.yaml`` spells out
+    these defaults (:mod:`kinrefine.diagrams.scenario_files`; ``kinrefine
+    simulate --scenario panda_grinding``); the validation's messages name
+    the field.
+
     Attributes:
         num_kernels: N of the policy.
         duration_s: tau of the demonstration [s].
@@ -217,14 +228,14 @@ class PandaGrindingScenario:
         nominal_force_N: the grinding force the demonstration presses with
             [N]; sets the pressing depth.
         band_fraction: the success band, nominal +/- this fraction.
-        band_progress: (start, end) progress over which the band applies.
+        band_progress: [start, end] progress over which the band applies.
         shoe_position: origin of H in W [m].
         shoe_yaw_deg: rotation of H about the world's z [deg].
         contact_stiffness: point-contact stiffness of the shoe [N/m] (the
             grinder's is 1e5, so the pair's is half of it at 1e5).
-        passes: each pass a list of (target progress, speed [progress/s])
+        passes: each pass a list of [to, speed [progress/s]]
             legs, from progress 0.
-        velocity_profile: (progress, speed) knots of the velocity pass
+        velocity_profile: [progress, speed] knots of the velocity pass
             [progress/s]; empty to skip it.
         learning_fraction: kappa of :func:`displacement_gain` (module
             docstring: 0.4, half of PIH's, because in contact the learner
@@ -247,18 +258,18 @@ class PandaGrindingScenario:
     ramp_fraction: float = 0.1
     nominal_force_N: float = 5.0
     band_fraction: float = 0.5
-    band_progress: tuple = (0.1, 0.9)
-    shoe_position: tuple = (0.55, 0.0, 0.05)
+    band_progress: list[float] = field(default_factory=lambda: [0.1, 0.9])
+    shoe_position: list[float] = field(default_factory=lambda: [0.55, 0.0, 0.05])
     shoe_yaw_deg: float = 90.0
     contact_stiffness: float = DEFAULT_STIFFNESS
-    passes: list = field(
+    passes: list[list[list[float]]] = field(
         default_factory=lambda: [
-            [(0.97, 0.15), (0.03, 0.15)],
-            [(0.97, 0.15), (0.03, 0.15)],
+            [[0.97, 0.15], [0.03, 0.15]],
+            [[0.97, 0.15], [0.03, 0.15]],
         ]
     )
-    velocity_profile: list = field(
-        default_factory=lambda: [(0.0, 0.15), (0.5, 0.25), (1.0, 0.15)]
+    velocity_profile: list[list[float]] = field(
+        default_factory=lambda: [[0.0, 0.15], [0.5, 0.25], [1.0, 0.15]]
     )
     learning_fraction: float = 0.25
     fs_min_speed: float = 0.03
@@ -282,15 +293,42 @@ class PandaGrindingScenario:
                 "displacement must be 'd' or 'd_double_prime' (variant a), got "
                 f"{self.displacement!r}"
             )
-        if not self.nominal_force_N > 0.0:
-            raise ValueError(f"nominal_force_N must be > 0, got {self.nominal_force_N}")
-        if not 0.0 < self.band_fraction < 1.0:
+        check_integer("num_kernels", self.num_kernels, low=2)
+        for name in (
+            "duration_s",
+            "nominal_force_N",
+            "contact_stiffness",
+            "fs_min_speed",
+            "contact_gate_N",
+            "force_limit_N",
+            "max_session_time",
+        ):
+            check_number(name, getattr(self, name), low=0.0, low_open=True)
+        check_number("ramp_fraction", self.ramp_fraction, low=0.0, high=0.5)
+        check_number("shoe_yaw_deg", self.shoe_yaw_deg)
+        check_number("learning_fraction", self.learning_fraction, low=0.0, high=1.0)
+        if not 0.0 < check_number("band_fraction", self.band_fraction) < 1.0:
             raise ValueError(
-                f"band_fraction must be in (0, 1), got {self.band_fraction}"
+                f"band_fraction must be in (0, 1), got {self.band_fraction!r}"
             )
-        start, end = self.band_progress
+        if len(self.shoe_position) != 3:
+            raise ValueError(
+                f"shoe_position must be [x, y, z] [m], got {self.shoe_position!r}"
+            )
+        for value in self.shoe_position:
+            check_number("shoe_position", value)
+        if len(self.band_progress) != 2:
+            raise ValueError(
+                f"band_progress must be [start, end], got {self.band_progress!r}"
+            )
+        start, end = (check_number("band_progress", v) for v in self.band_progress)
         if not 0.0 <= start < end <= 1.0:
-            raise ValueError("need 0 <= band_progress[0] < band_progress[1] <= 1")
+            raise ValueError(
+                "band_progress must be [start, end] with 0 <= start < end <= 1, "
+                f"got {list(self.band_progress)!r}"
+            )
+        check_passes("passes", self.passes)
+        check_knots("velocity_profile", self.velocity_profile)
 
     @property
     def X_WH(self) -> RigidTransform:
@@ -430,6 +468,36 @@ class GrindingStation:
     K_l: np.ndarray
 
 
+def add_grinding_scene(
+    builder: DiagramBuilder, scenario: PandaGrindingScenario, shoe_variant: str
+) -> dict:
+    """The station's MultibodyPlant and SceneGraph in ``builder``: the Panda,
+    the grinder and the ``shoe_variant`` shoe (finalized).  Also what the
+    replay draws (:mod:`kinrefine.analysis.replay`).
+
+    Returns a dict: ``plant``, ``scene_graph``, ``robot``, ``tool``, ``shoe``.
+    """
+    if shoe_variant not in SHOE_VARIANTS:
+        raise ValueError(f"shoe_variant must be one of {SHOE_VARIANTS}")
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=TIME_STEP)
+    robot = add_panda(plant)
+    tool = add_tool(plant, robot, "grinder")
+    shoe = add_curved_surface(
+        plant,
+        X_WH=scenario.X_WH,
+        variant=shoe_variant,
+        stiffness=scenario.contact_stiffness,
+    )
+    plant.Finalize()
+    return {
+        "plant": plant,
+        "scene_graph": scene_graph,
+        "robot": robot,
+        "tool": tool,
+        "shoe": shoe,
+    }
+
+
 def make_grinding_station(
     dmp: CartesianDmp,
     scenario: PandaGrindingScenario,
@@ -449,16 +517,8 @@ def make_grinding_station(
     if shoe_variant not in SHOE_VARIANTS:
         raise ValueError(f"shoe_variant must be one of {SHOE_VARIANTS}")
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=TIME_STEP)
-    robot = add_panda(plant)
-    tool = add_tool(plant, robot, "grinder")
-    shoe = add_curved_surface(
-        plant,
-        X_WH=scenario.X_WH,
-        variant=shoe_variant,
-        stiffness=scenario.contact_stiffness,
-    )
-    plant.Finalize()
+    scene = add_grinding_scene(builder, scenario, shoe_variant)
+    plant, robot, tool, shoe = (scene[k] for k in ("plant", "robot", "tool", "shoe"))
     target = intended_path(scenario)
 
     controller = builder.AddSystem(
@@ -544,6 +604,8 @@ def make_grinding_station(
         "progress": log(stack.GetOutputPort("progress")),
         "cdmp": log(stack.GetOutputPort("cdmp_state")),
         "leg": log(operator.GetOutputPort("leg")),
+        # The Frenet-Serret frame, for the replay's triad.
+        "frame": log(stack.GetOutputPort("R_WF")),
     }
     diagram = builder.Build()
     return GrindingStation(

@@ -212,6 +212,13 @@ from kinrefine.diagrams.point_refinement import (
     policy_error,
     write_metrics,
 )
+from kinrefine.diagrams.scenario_files import (
+    check_choice,
+    check_integer,
+    check_knots,
+    check_number,
+    check_passes,
+)
 from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.models.environments import add_peg_hole
 from kinrefine.models.panda import add_panda
@@ -231,7 +238,7 @@ from kinrefine.systems.human_operator import (
 from kinrefine.systems.phase_controller import PhaseControllerParams
 from kinrefine.systems.point_wrench_applier import PointWrenchApplier
 from kinrefine.systems.refinement_stack import RefinementStack
-from kinrefine.systems.rls_learner import RlsParams, displacement_gain
+from kinrefine.systems.rls_learner import REGRESSORS, RlsParams, displacement_gain
 
 TIME_STEP = 1e-3
 FS_MIN_SPEED = 0.01
@@ -249,6 +256,10 @@ VELOCITY_PASS_GAINS = ImpedanceGains((3000.0, 3000.0, 3000.0), (30.0, 30.0, 30.0
 class PandaPihScenario:
     """The peg-in-hole refinement session on the Panda.
 
+    The scenario file ``models/scenarios/panda_pih.yaml`` spells out these
+    defaults (:mod:`kinrefine.diagrams.scenario_files`; ``kinrefine simulate
+    --scenario panda_pih``); the validation's messages name the field.
+
     Attributes:
         num_kernels: N of the policy.
         grasp_offset_m: the peg's slip along the flange's x axis [m].
@@ -265,15 +276,15 @@ class PandaPihScenario:
         depth_tolerance_m: success tolerance on the depth [m].
         blend_start, blend_end: progress over which the intended path
             turns from the policy to the displaced-grasp path.
-        passes: each pass a list of (target progress, speed [progress/s])
+        passes: each pass a list of [to, speed [progress/s]]
             legs; the first leg starts where the robot stopped.  Two passes
             to the end of the path (module docstring, "Passes").
-        guide_speed_profile: (progress, speed) knots [progress/s] of the
+        guide_speed_profile: [progress, speed] knots [progress/s] of the
             hand's pace in every guided leg and in the velocity pass's
             withdrawal (``Leg.speed_profile``, replacing the legs' speed);
             empty to use the legs' speeds.  Slow at the hole (module
             docstring, "The operator slows down at the hole").
-        velocity_profile: (progress, speed) knots of the velocity pass
+        velocity_profile: [progress, speed] knots of the velocity pass
             [progress/s]; empty to skip it.  Slow in the insertion (module
             docstring, "Velocity pass").
         learning_fraction: kappa of :func:`displacement_gain`.
@@ -324,17 +335,17 @@ class PandaPihScenario:
     depth_tolerance_m: float = 2e-3
     blend_start: float = 0.3
     blend_end: float = 0.7
-    passes: list = field(
+    passes: list[list[list[float]]] = field(
         default_factory=lambda: [
-            [(0.3, 0.15), (1.0, 0.15)],
-            [(0.3, 0.15), (1.0, 0.15)],
+            [[0.3, 0.15], [1.0, 0.15]],
+            [[0.3, 0.15], [1.0, 0.15]],
         ]
     )
-    guide_speed_profile: list = field(
-        default_factory=lambda: [(0.75, 0.15), (0.82, 0.05)]
+    guide_speed_profile: list[list[float]] = field(
+        default_factory=lambda: [[0.75, 0.15], [0.82, 0.05]]
     )
-    velocity_profile: list = field(
-        default_factory=lambda: [(0.0, 0.15), (0.6, 0.25), (0.8, 0.1), (0.85, 0.04)]
+    velocity_profile: list[list[float]] = field(
+        default_factory=lambda: [[0.0, 0.15], [0.6, 0.25], [0.8, 0.1], [0.85, 0.04]]
     )
     learning_fraction: float = 1.0
     gamma: float = 3.0
@@ -358,6 +369,25 @@ class PandaPihScenario:
                 "displacement must be 'd' or 'd_double_prime' (variant a), got "
                 f"{self.displacement!r}"
             )
+        check_integer("num_kernels", self.num_kernels, low=2)
+        for name in ("grasp_offset_m", "grasp_rotation_deg"):
+            check_number(name, getattr(self, name))
+        for name in (
+            "clearance_m",
+            "contact_stiffness",
+            "force_limit_N",
+            "depth_tolerance_m",
+            "gamma",
+            "max_session_time",
+        ):
+            check_number(name, getattr(self, name), low=0.0, low_open=True)
+        check_number("chamfer_m", self.chamfer_m, low=0.0)
+        check_number("end_dwell_s", self.end_dwell_s, low=0.0)
+        check_number("learning_fraction", self.learning_fraction, low=0.0, high=1.0)
+        check_choice("regressor", self.regressor, REGRESSORS)
+        check_passes("passes", self.passes)
+        check_knots("guide_speed_profile", self.guide_speed_profile)
+        check_knots("velocity_profile", self.velocity_profile)
         if not self.hole_depth_m > self.insertion_depth_m > 0.0:
             raise ValueError(
                 "need hole_depth_m > insertion_depth_m > 0, got "
@@ -482,6 +512,50 @@ class PandaStation:
     K_l: np.ndarray
 
 
+def add_pih_scene(
+    builder: DiagramBuilder, scenario: PandaPihScenario, hole_for: CartesianDmp
+) -> dict:
+    """The station's MultibodyPlant and SceneGraph in ``builder``: the Panda,
+    the peg in the displaced grasp and the hole of ``hole_for``'s end pose
+    (finalized).  Also what the replay draws (:mod:`kinrefine.analysis.replay`).
+
+    Returns a dict: ``plant``, ``scene_graph``, ``robot``, ``tool``,
+    ``frame_E`` (the nominal tool-centre point), ``X_WH``, ``X_FS`` (the
+    grasp) and ``X_FE``.
+    """
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=TIME_STEP)
+    robot = add_panda(plant)
+    X_FS = grasp_displacement(scenario)
+    mount = plant.AddFrame(FixedOffsetFrame("panda_grasp", robot.flange_frame, X_FS))
+    tool = add_tool(plant, dataclasses.replace(robot, flange_frame=mount), "peg")
+    X_FE = nominal_tcp(tool.length)
+    frame_E = plant.AddFrame(
+        FixedOffsetFrame("panda_nominal_tcp", robot.flange_frame, X_FE)
+    )
+    X_WH = hole_pose(hole_for, scenario)
+    add_peg_hole(
+        plant,
+        X_WH=X_WH,
+        name="hole",
+        clearance=0.5 * scenario.clearance_m,
+        depth=scenario.hole_depth_m,
+        wall_thickness=0.04,
+        chamfer=scenario.chamfer_m,
+        stiffness=scenario.contact_stiffness,
+    )
+    plant.Finalize()
+    return {
+        "plant": plant,
+        "scene_graph": scene_graph,
+        "robot": robot,
+        "tool": tool,
+        "frame_E": frame_E,
+        "X_WH": X_WH,
+        "X_FS": X_FS,
+        "X_FE": X_FE,
+    }
+
+
 def make_panda_station(
     dmp: CartesianDmp, scenario: PandaPihScenario, *, hole_for: CartesianDmp = None
 ) -> PandaStation:
@@ -495,31 +569,14 @@ def make_panda_station(
     """
     original = dmp if hole_for is None else hole_for
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=TIME_STEP)
-    robot = add_panda(plant)
-    mount = plant.AddFrame(
-        FixedOffsetFrame(
-            "panda_grasp", robot.flange_frame, grasp_displacement(scenario)
-        )
+    scene = add_pih_scene(builder, scenario, original)
+    plant, robot, tool, frame_E = (
+        scene["plant"],
+        scene["robot"],
+        scene["tool"],
+        scene["frame_E"],
     )
-    tool = add_tool(plant, dataclasses.replace(robot, flange_frame=mount), "peg")
-    X_FE = nominal_tcp(tool.length)
-    frame_E = plant.AddFrame(
-        FixedOffsetFrame("panda_nominal_tcp", robot.flange_frame, X_FE)
-    )
-    X_WH = hole_pose(original, scenario)
-    add_peg_hole(
-        plant,
-        X_WH=X_WH,
-        name="hole",
-        clearance=0.5 * scenario.clearance_m,
-        depth=scenario.hole_depth_m,
-        wall_thickness=0.04,
-        chamfer=scenario.chamfer_m,
-        stiffness=scenario.contact_stiffness,
-    )
-    plant.Finalize()
-    X_FS = grasp_displacement(scenario)
+    X_WH, X_FS, X_FE = scene["X_WH"], scene["X_FS"], scene["X_FE"]
     X_SP = RigidTransform([0.0, 0.0, tool.length])
     X_EP = X_FE.inverse() @ X_FS @ X_SP
     target = intended_path(original, scenario, X_EP)
@@ -619,6 +676,8 @@ def make_panda_station(
         "d": log(stack.GetOutputPort("d")),
         "t_p": log(stack.GetOutputPort("t_p")),
         "p_WE": log(controller.GetOutputPort("p_WE")),
+        # The Frenet-Serret frame, for the replay's triad.
+        "frame": log(stack.GetOutputPort("R_WF")),
     }
     diagram = builder.Build()
     return PandaStation(
@@ -759,6 +818,7 @@ class PandaPihResult:
     snapshots: list
     phases: dict
     forces: dict
+    scenario: PandaPihScenario | None = None
 
 
 def run_panda_pih(scenario: PandaPihScenario | None = None) -> PandaPihResult:
@@ -898,6 +958,7 @@ def run_panda_pih(scenario: PandaPihScenario | None = None) -> PandaPihResult:
         snapshots=snapshots,
         phases=phases,
         forces={"session": contact, "final replay": replay_contact},
+        scenario=scenario,
     )
 
 

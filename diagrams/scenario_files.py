@@ -26,7 +26,9 @@ expected there:
   (``__post_init__`` / ``validate``), which ``yaml_load_typed`` does not run
   on the values it sets, so it is run here on the loaded result.
 
-A new kind of scenario is one more entry in :data:`SCENARIO_KINDS`.
+A new kind of scenario is one more entry in :data:`SCENARIO_KINDS`; the
+validation helpers (:func:`check_number`, :func:`check_passes`, ...) give
+its dataclass messages that start with the field's name.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ import difflib
 import functools
 import importlib
 import importlib.resources
+import math
+import numbers
 import re
 import types
 import typing
@@ -48,6 +52,8 @@ from kinrefine.systems.files import atomic_write_text
 
 SCENARIO_KINDS = {
     "point": "kinrefine.diagrams.point_refinement:PointScenario",
+    "panda-pih": "kinrefine.diagrams.panda_refinement:PandaPihScenario",
+    "panda-grinding": "kinrefine.diagrams.panda_grinding:PandaGrindingScenario",
 }
 """Scenario kind (top-level key of a file, ``kinrefine simulate`` name) ->
 ``module:dataclass`` of its scenario, imported when a file of that kind is
@@ -174,6 +180,80 @@ def dump_scenario(scenario, path) -> Path:
         _to_mirror(scenario), schema=_mirror(schema), child_name=kind
     )
     return atomic_write_text(path, header + text)
+
+
+# ------------------------------------------------- validation of dataclasses
+def check_number(name: str, value, *, low=None, high=None, low_open=False) -> float:
+    """``value`` as a float; ValueError naming ``name`` unless it is a finite
+    number in [low, high] (``low_open``: (low, high]).  For the scenario
+    dataclasses' ``__post_init__``: the message starts with the field's
+    name, which :func:`load_scenario` prefixes with the key's path."""
+    if isinstance(value, bool) or not isinstance(value, int | float | numbers.Real):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    below = low is not None and (value <= low if low_open else value < low)
+    if below or (high is not None and value > high):
+        if low_open and low == 0.0 and high is None:
+            raise ValueError(f"{name} must be positive, got {value!r}")
+        left = "(" if low_open else "["
+        low_text = "-inf" if low is None else f"{low:g}"
+        high_text = "inf)" if high is None else f"{high:g}]"
+        raise ValueError(
+            f"{name} must be in {left}{low_text}, {high_text}, got {value!r}"
+        )
+    return float(value)
+
+
+def check_integer(name: str, value, *, low: int) -> int:
+    """``value`` as an int; ValueError naming ``name`` unless an integer >= low."""
+    if isinstance(value, bool) or not isinstance(value, int | numbers.Integral):
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    if value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def check_choice(name: str, value, choices) -> str:
+    """ValueError naming ``name`` unless ``value`` is one of ``choices``."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+    return value
+
+
+def check_passes(name: str, passes) -> None:
+    """A pass plan: each pass a list of legs [to, speed], to in [0, 1], speed
+    > 0 [progress/s]; the message names the leg (``passes[0][1]``)."""
+    for i, legs in enumerate(passes):
+        for j, leg in enumerate(legs):
+            key = f"{name}[{i}][{j}]"
+            if len(leg) != 2:
+                raise ValueError(f"{key} must be [to, speed], got {list(leg)!r}")
+            to, speed = (check_number(key, value) for value in leg)
+            if not 0.0 <= to <= 1.0 or speed <= 0.0:
+                raise ValueError(
+                    f"{key} must be [to, speed] with to in [0, 1] and speed > 0, "
+                    f"got {list(leg)!r}"
+                )
+
+
+def check_knots(name: str, knots) -> None:
+    """[progress, speed] knots: progress in [0, 1] and increasing, speed > 0."""
+    for k, knot in enumerate(knots):
+        key = f"{name}[{k}]"
+        if len(knot) != 2:
+            raise ValueError(f"{key} must be [progress, speed], got {list(knot)!r}")
+        progress, speed = (check_number(key, value) for value in knot)
+        if not 0.0 <= progress <= 1.0 or speed <= 0.0:
+            raise ValueError(
+                f"{key} must be [progress, speed] with progress in [0, 1] and "
+                f"speed > 0, got {list(knot)!r}"
+            )
+        if k > 0 and progress <= knots[k - 1][0]:
+            raise ValueError(
+                f"{key} progress must be greater than the previous knot's, got "
+                f"{list(knot)!r} after {list(knots[k - 1])!r}"
+            )
 
 
 # --------------------------------------------------------------- internals
@@ -370,6 +450,11 @@ def _from_mirror(value, schema, key: str, path: Path):
 __all__ = [
     "SCENARIO_KINDS",
     "ScenarioFileError",
+    "check_choice",
+    "check_integer",
+    "check_knots",
+    "check_number",
+    "check_passes",
     "dump_scenario",
     "load_scenario",
     "resolve_scenario_path",

@@ -135,3 +135,24 @@ def test_outputs_are_written(session, tmp_path):
     names = sorted(p.name for p in written)
     assert "metrics.json" in names
     assert "paths.png" in names and "force_along_path.png" in names
+
+
+def test_the_replay_of_the_whole_session_stays_small(session):
+    """The Meshcat replay of the default session on the second shoe: the
+    frame rate sets the animation's share of the page."""
+    from kinrefine.analysis.replay import panda_grinding_replay_html
+
+    sizes, frames = {}, {}
+    for fps in (5.0, 15.0):
+        html, statistics = panda_grinding_replay_html(session, fps=fps)
+        sizes[fps], frames[fps] = len(html.encode()), statistics["frames"]
+        print(f"panda-grinding replay at {fps:g} fps: {sizes[fps] / 1e6:.2f} MB")
+    # The original policy's replay, the session, the final replay.
+    assert set(statistics["parts"]) == {"original policy", "session", "final replay"}
+    # Three times the frames, to the rounding of each part's length (a part
+    # of d seconds has round(d fps) + 1 frames: up to 4 fewer than three
+    # times its 5 fps count); the 1 s holds scale exactly.
+    assert 0 <= 3 * frames[5.0] - frames[15.0] <= 4 * 3
+    per_frame = (sizes[15.0] - sizes[5.0]) / (frames[15.0] - frames[5.0])
+    assert 1e3 < per_frame < 4e3
+    assert sizes[5.0] < 4e6 and sizes[15.0] < 7e6

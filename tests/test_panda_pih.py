@@ -148,3 +148,25 @@ def test_nothing_is_nan(session):
             assert np.all(np.isfinite(log.data()))
     for force in session.forces.values():
         assert np.all(np.isfinite(force))
+
+
+def test_the_replay_of_the_whole_session_stays_small(session):
+    """The Meshcat replay of the default session (74 s simulated): the
+    frame rate sets the animation's share of the page."""
+    from kinrefine.analysis.replay import panda_pih_replay_html
+
+    sizes, frames = {}, {}
+    for fps in (5.0, 15.0):
+        html, statistics = panda_pih_replay_html(session, fps=fps)
+        sizes[fps], frames[fps] = len(html.encode()), statistics["frames"]
+        print(f"panda-pih replay at {fps:g} fps: {sizes[fps] / 1e6:.2f} MB")
+    # Three times the frames, to the rounding of each part's length (a part
+    # of d seconds has round(d fps) + 1 frames: up to 4 fewer than three
+    # times its 5 fps count); the 1 s hold between the parts scales exactly.
+    assert 0 <= 3 * frames[5.0] - frames[15.0] <= 4 * 2
+    # The viewer and the scene (2.5 MB) are fixed; the animation grows
+    # with the frame rate, about 2.3 kB a frame (measured on the quick
+    # session).  Measured (this session): see the report.
+    per_frame = (sizes[15.0] - sizes[5.0]) / (frames[15.0] - frames[5.0])
+    assert 1e3 < per_frame < 4e3
+    assert sizes[5.0] < 4e6 and sizes[15.0] < 7e6

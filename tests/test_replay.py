@@ -4,6 +4,7 @@ Chromium is Debian's ``chromium`` package, which ``.ci/run`` installs; the
 test fails (it does not skip) without it, so that CI cannot pass untested.
 """
 
+import json
 import shutil
 import subprocess
 from pathlib import Path
@@ -108,3 +109,92 @@ def test_replay_renders_the_scene_without_console_errors(replay, tmp_path):
     greenish = (green > 100) & (green > red + 40) & (green > blue + 40)
     assert np.count_nonzero(orange) > 20
     assert np.count_nonzero(greenish) > 20
+
+
+# ------------------------------------------------------------- robot replays
+def _quick_scenario_file(kind, folder):
+    """The scenario shortened as ``kinrefine figures --quick`` shortens it
+    (analysis/figures.py: one pass at twice the pace, no velocity pass, a
+    30 s session), written as a scenario file."""
+    from kinrefine.analysis.figures import _changed, _faster, _quick_changes
+    from kinrefine.diagrams.scenario_files import dump_scenario, scenario_schema
+
+    scenario = scenario_schema(kind)()
+    if kind == "panda-pih":
+        changes = _quick_changes(scenario, [_faster(scenario.passes[0])], False)
+        changes["guide_speed_profile"] = _faster(scenario.guide_speed_profile)
+    else:
+        changes = _quick_changes(scenario, [_faster(scenario.passes[0][:1])], False)
+    return dump_scenario(_changed(scenario, changes), folder / "quick.yaml")
+
+
+def _robot_replay(kind, folder, capsys):
+    path = _quick_scenario_file(kind, folder)
+    argv = ["simulate", "--scenario", str(path), "--out", str(folder)]
+    assert main([*argv, "--replay", "--replay-fps", "10"]) == 0
+    out = capsys.readouterr().out
+    frames = int(out.split("replay at 10 fps: ")[1].split(" frames")[0])
+    metrics = json.loads((folder / "metrics.json").read_text())
+    return folder / "replay.html", frames, metrics
+
+
+@pytest.fixture
+def pih_replay(tmp_path, capsys):
+    return _robot_replay("panda-pih", tmp_path, capsys)
+
+
+@pytest.fixture
+def grinding_replay(tmp_path, capsys):
+    return _robot_replay("panda-grinding", tmp_path, capsys)
+
+
+def _path_pixels(pixels):
+    """Pixels of the refined (orange) and target (green) paths.  Lines are
+    drawn unlit, in their exact colours (PATH_COLOURS: (217, 89, 13) and
+    (26, 153, 51)); the bounds exclude the lit geometry near them: the
+    shoe's brown (red below 170), the triad's lit red (green below 60) and
+    green (blue equal to red)."""
+    red, green, blue = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    orange = (red > 190) & (green > 60) & (green < 120) & (blue < 40)
+    target = (green > 128) & (green < 178) & (blue - red > 12) & (blue - red < 40)
+    return np.count_nonzero(orange), np.count_nonzero(target & (red < 60))
+
+
+def _check_robot_replay(html, frames, metrics, parts, tmp_path):
+    text = html.read_text()
+    assert "<script src=" not in text.replace(" ", "")
+    # The viewer (~2.3 MB), the arm's collision meshes as OBJ and the scene
+    # (~0.3 MB), the animation (~2 kB a frame at ~12 moving frames): 3.0 MB
+    # measured at 10 fps; 4 MB leaves room for other shoes and holes.
+    assert html.stat().st_size < 4e6
+    # One frame per 0.1 s of every part (the session and the replays it
+    # ran), plus the 1 s holds between parts; the parts' logs each start and
+    # end on a tick, so each adds at most one frame more.
+    simulated = metrics["simulation"]["simulated_time_s"]
+    expected = 10.0 * (simulated + (parts - 1) * 1.0)
+    assert abs(frames - expected) <= parts + 1, (frames, expected)
+    pixels, errors = render(html, tmp_path / "replay.png")
+    assert errors == []
+    assert pixels.shape == (600, 800, 3)
+    assert pixels.std() > 5.0
+    # The paths are a few hundred pixels long, partly behind the tool:
+    # measured 51 orange and 41 green pixels (peg-in-hole), 103 and 36
+    # (grinding) at 15 fps, the camera and the last frame alike at 10.
+    orange, green = _path_pixels(pixels)
+    assert orange > 20 and green > 20, (orange, green)
+
+
+def test_panda_pih_replay_renders_robot_hole_and_paths(pih_replay, tmp_path):
+    html, frames, metrics = pih_replay
+    # The session (attempt and the pass) and the final replay.
+    _check_robot_replay(html, frames, metrics, 2, tmp_path)
+
+
+def test_panda_grinding_replay_renders_robot_shoe_and_paths(grinding_replay, tmp_path):
+    html, frames, metrics = grinding_replay
+    # The first shoe's replay is not drawn (another shoe); the simulated
+    # time counts it, so it is taken off.
+    first = metrics["first_shoe_replay"]["duration_s"]
+    metrics["simulation"]["simulated_time_s"] -= first
+    # The original policy's replay, the session and the final replay.
+    _check_robot_replay(html, frames, metrics, 3, tmp_path)

@@ -7,6 +7,8 @@ import shutil
 import pytest
 
 from kinrefine.cli import main
+from kinrefine.diagrams.panda_grinding import PandaGrindingScenario
+from kinrefine.diagrams.panda_refinement import PandaPihScenario
 from kinrefine.diagrams.point_refinement import PointScenario
 from kinrefine.diagrams.scenario_files import (
     ScenarioFileError,
@@ -18,8 +20,32 @@ from kinrefine.diagrams.scenario_files import (
 )
 
 
-def test_shipped_files_are_the_point_variants():
-    assert set(shipped_scenarios()) == {"point_a", "point_b", "point_c"}
+def test_shipped_files_are_the_builtin_scenarios():
+    assert set(shipped_scenarios()) == {
+        "point_a",
+        "point_b",
+        "point_c",
+        "panda_pih",
+        "panda_grinding",
+    }
+
+
+@pytest.mark.parametrize(
+    ("name", "schema"),
+    [("panda_pih", PandaPihScenario), ("panda_grinding", PandaGrindingScenario)],
+)
+def test_shipped_panda_file_equals_builtin_default(name, schema):
+    dut = load_scenario(shipped_scenarios()[name])
+    # Every field spelled out, each equal to the dataclass's default (so
+    # `kinrefine simulate --scenario panda_pih` is `simulate panda-pih`).
+    assert dut == schema()
+    assert scenario_kind(dut) == name.replace("_", "-")
+    text = shipped_scenarios()[name].read_text()
+    body = [line for line in text.splitlines() if line and not line.startswith("#")]
+    top = {line.split(":")[0].strip() for line in body if line.startswith("  ")}
+    top = {key for key in top if not key.startswith("-")}
+    fields = {item.name for item in dataclasses.fields(schema)}
+    assert fields <= top, fields - top
 
 
 @pytest.mark.parametrize("variant", ["a", "b", "c"])
@@ -80,7 +106,7 @@ ERRORS = [
     (
         "pont:\n  variant: a\n",
         r"unknown scenario kind 'pont' \(the top-level key\); expected one of "
-        r"point; did you mean 'point'\?",
+        r"point, panda-pih, panda-grinding; did you mean 'point'\?",
     ),
     # A wrong type: the expected type in words.
     (
@@ -133,6 +159,84 @@ ERRORS = [
         r"point\.translational_stiffness must be 3 positive numbers",
     ),
     ("- 1\n- 2\n", r"expected one top-level key naming the scenario kind"),
+    # The Panda scenarios: unknown keys, wrong types and ranges, likewise.
+    (
+        "panda-pih:\n  grasp_ofset_m: 0.02\n",
+        r"unknown key panda-pih\.grasp_ofset_m; did you mean 'grasp_offset_m'\? "
+        r"PandaPihScenario has the keys num_kernels, ",
+    ),
+    (
+        "panda-pih:\n  operator: {patiense: 1}\n",
+        r"unknown key panda-pih\.operator\.patiense; did you mean 'patience'\?",
+    ),
+    (
+        "panda-pih:\n  force_limit_N: high\n",
+        r"panda-pih\.force_limit_N: expected a number, got 'high'",
+    ),
+    (
+        "panda-pih:\n  passes: [[0.3, 0.15]]\n",
+        r"panda-pih\.passes\[0\]\[0\]: expected a list of numbers, got 0\.3",
+    ),
+    (
+        "panda-pih:\n  operator_feels_tangent: 0\n",
+        r"panda-pih\.operator_feels_tangent: expected true or false, got 0",
+    ),
+    (
+        "panda-pih:\n  force_limit_N: -1\n",
+        r"panda-pih\.force_limit_N must be positive, got -1\.0",
+    ),
+    (
+        "panda-pih:\n  learning_fraction: 2\n",
+        r"panda-pih\.learning_fraction must be in \[0, 1\], got 2\.0",
+    ),
+    (
+        "panda-pih:\n  regressor: rls\n",
+        r"panda-pih\.regressor must be one of kernel, filtered, augmented; "
+        r"got 'rls'",
+    ),
+    (
+        "panda-pih:\n  passes: [[[0.3, 0.15], [1.5, 0.15]]]\n",
+        r"panda-pih\.passes\[0\]\[1\] must be \[to, speed\] with to in \[0, 1\] "
+        r"and speed > 0, got \[1\.5, 0\.15\]",
+    ),
+    (
+        "panda-pih:\n  guide_speed_profile: [[0.8, 0.1], [0.7, 0.1]]\n",
+        r"panda-pih\.guide_speed_profile\[1\] progress must be greater than the "
+        r"previous knot's",
+    ),
+    (
+        "panda-pih:\n  hole_depth_m: 0.02\n",
+        r"panda-pih: need hole_depth_m > insertion_depth_m > 0",
+    ),
+    (
+        "panda-grinding:\n  shoe_yaw: 90\n",
+        r"unknown key panda-grinding\.shoe_yaw; did you mean 'shoe_yaw_deg'\?",
+    ),
+    (
+        "panda-grinding:\n  shoe_position: 0.5\n",
+        r"panda-grinding\.shoe_position: expected a list of numbers, got 0\.5",
+    ),
+    (
+        "panda-grinding:\n  shoe_position: [0.5, 0.0]\n",
+        r"panda-grinding\.shoe_position must be \[x, y, z\] \[m\]",
+    ),
+    (
+        "panda-grinding:\n  pressing_compensation: yes please\n",
+        r"panda-grinding\.pressing_compensation: expected true or false",
+    ),
+    (
+        "panda-grinding:\n  band_progress: [0.9, 0.1]\n",
+        r"panda-grinding\.band_progress must be \[start, end\] with "
+        r"0 <= start < end <= 1, got \[0\.9, 0\.1\]",
+    ),
+    (
+        "panda-grinding:\n  num_kernels: 1\n",
+        r"panda-grinding\.num_kernels must be an integer >= 2, got 1",
+    ),
+    (
+        "panda-grinding:\n  displacement: d_prime\n",
+        r"panda-grinding\.displacement must be 'd' or 'd_double_prime'",
+    ),
 ]
 
 
@@ -189,4 +293,89 @@ def test_copied_and_edited_file_runs_with_its_edits(tmp_path, capsys):
     before, after = metrics["passes"]
     assert after["position_rms_m"] == pytest.approx(before["position_rms_m"], rel=1e-9)
     # The run records the scenario it ran, itself a scenario file.
+    assert load_scenario(out / "scenario.yaml") == load_scenario(path)
+
+
+def _edit(path, edits):
+    text = path.read_text()
+    for old, new in edits.items():
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    path.write_text(text)
+
+
+# Shortened as `kinrefine figures --quick` shortens them (analysis/figures.py,
+# _quick_changes): one pass at twice the pace, no velocity pass, an operator
+# who waits at most 1 s at a leg's end, a 30 s session.
+PANDA_PIH_QUICK = {
+    "  - [[0.3, 0.15], [1.0, 0.15]]\n  - [[0.3, 0.15], [1.0, 0.15]]\n": (
+        "  - [[0.3, 0.3], [1.0, 0.3]]\n"
+    ),
+    "guide_speed_profile: [[0.75, 0.15], [0.82, 0.05]]": (
+        "guide_speed_profile: [[0.75, 0.3], [0.82, 0.1]]"
+    ),
+    "velocity_profile: [[0.0, 0.15], [0.6, 0.25], [0.8, 0.1], [0.85, 0.04]]": (
+        "velocity_profile: []"
+    ),
+    "patience: 2.0 ": "patience: 1.0 ",
+    "max_session_time: 200.0 ": "max_session_time: 30.0 ",
+}
+PANDA_GRINDING_QUICK = {
+    "  - [[0.97, 0.15], [0.03, 0.15]]\n  - [[0.97, 0.15], [0.03, 0.15]]\n": (
+        "  - [[0.97, 0.3]]\n"
+    ),
+    "velocity_profile: [[0.0, 0.15], [0.5, 0.25], [1.0, 0.15]]": (
+        "velocity_profile: []"
+    ),
+    "patience: 2.0 ": "patience: 1.0 ",
+    "max_session_time: 200.0 ": "max_session_time: 30.0 ",
+}
+
+
+def test_copied_and_edited_panda_pih_file_runs_with_its_edits(tmp_path, capsys):
+    """Copy panda_pih.yaml, shorten the session to one pass and displace the
+    grasp further (12 mm slip instead of 10 mm): the run has one pass and
+    its metrics record the edited grasp."""
+    path = tmp_path / "my_pih.yaml"
+    shutil.copy(shipped_scenarios()["panda_pih"], path)
+    _edit(path, {**PANDA_PIH_QUICK, "grasp_offset_m: 0.01 ": "grasp_offset_m: 0.012"})
+    out = tmp_path / "out"
+    assert main(["simulate", "--scenario", str(path), "--out", str(out)]) == 0
+    assert "panda-pih: first attempt stopped" in capsys.readouterr().out
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["scenario"]["grasp_offset_m"] == 0.012
+    assert metrics["scenario"]["passes"] == [[[0.3, 0.3], [1.0, 0.3]]]
+    assert len(metrics["passes"]) == 2
+    assert "velocity_pass" not in metrics
+    # The larger slip still lands the tip beside the hole: the attempt trips.
+    assert metrics["initial_attempt"]["tripped"]
+    # The attempt (4-5 s), the pass back to 0.3 and down at 0.3 progress/s
+    # (slowed to 0.1 at the hole: about 6 s), the operator's waits and the
+    # final replay (about 6 s); measured 19.3 s with the 10 mm slip.
+    assert 10.0 < metrics["simulation"]["simulated_time_s"] < 40.0
+    # The run records the scenario it ran, itself a scenario file.
+    assert load_scenario(out / "scenario.yaml") == load_scenario(path)
+
+
+def test_copied_and_edited_panda_grinding_file_runs_with_its_edits(tmp_path, capsys):
+    """Copy panda_grinding.yaml, shorten it to one leg over the shoe and
+    grind with 6 N instead of 5 N: the pressing depth follows the edit."""
+    path = tmp_path / "my_grinding.yaml"
+    shutil.copy(shipped_scenarios()["panda_grinding"], path)
+    _edit(
+        path, {**PANDA_GRINDING_QUICK, "nominal_force_N: 5.0 ": "nominal_force_N: 6.0"}
+    )
+    out = tmp_path / "out"
+    assert main(["simulate", "--scenario", str(path), "--out", str(out)]) == 0
+    assert "panda-grinding: position RMS" in capsys.readouterr().out
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["nominal"]["force_N"] == 6.0
+    assert metrics["nominal"]["band_N"] == pytest.approx([3.0, 9.0])
+    # 6 N through the arm's 500 N/m in series with the contact's 5e4 N/m.
+    assert metrics["nominal"]["pressing_depth_m"] == pytest.approx(
+        6.0 / 500.0 + 6.0 / 5e4, rel=1e-12
+    )
+    assert metrics["scenario"]["passes"] == [[[0.97, 0.3]]]
+    assert len(metrics["passes"]) == 2
+    assert "velocity_pass" not in metrics
     assert load_scenario(out / "scenario.yaml") == load_scenario(path)
