@@ -11,6 +11,9 @@ Measured in one run, on the same demonstration and kernel count:
   system the scenarios run; :func:`build_fused_learning_stack`);
 * ``modular_learning_stack_step``: the same stack as its five modular
   systems (:func:`build_learning_stack`, described below);
+* ``panda_realtime``: the ``panda-pih`` station's realtime factor beside the
+  same plant under Drake's C++ InverseDynamicsController
+  (:mod:`kinrefine.analysis.scenario_bench`);
 * ``peer_step``: ``movement_primitives.dmp.CartesianDMP.step`` (its compiled
   Cython step with RK4 for position), when the optional ``bench`` extra is
   installed; without it the report says so and gives ours alone.
@@ -458,6 +461,9 @@ def run_benchmark(num_kernels: int = 50, repeats: int = 5, quick: bool = False) 
     from kinrefine.analysis.stability_cli import time_stability_map
 
     report["ours"]["stability_map_30x30_s"] = time_stability_map(30)
+    from kinrefine.analysis.scenario_bench import panda_realtime_factors
+
+    report["ours"]["panda_realtime"] = panda_realtime_factors(repeats=1 if quick else 3)
     try:
         import movement_primitives  # noqa: F401
     except ImportError:
@@ -534,6 +540,15 @@ def format_report(report: dict) -> str:
     lines.append(
         f"  stability map 30 x 30 (reduced and UR10 multibody): "
         f"{ours['stability_map_30x30_s']:.2f} s (target: below 60 s)"
+    )
+    panda = ours["panda_realtime"]
+    lines.append(
+        f"  panda-pih station, {panda['station']['simulated_s']:g} s of its "
+        f"policy: realtime factor {panda['station']['realtime_factor']:.2f} "
+        f"(target {panda['target_realtime_factor']:g}); the same plant under "
+        "Drake's InverseDynamicsController: "
+        f"{panda['floor_inverse_dynamics_controller']['realtime_factor']:.1f} "
+        f"(station / floor wall time {panda['station_over_floor_wall']:.1f})"
     )
     lines.append("  reproduction error on the demonstration (RMS / max):")
     rows = [("kinrefine", ours["reproduction"])]

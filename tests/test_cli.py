@@ -114,6 +114,14 @@ def test_bench_quick_reports_the_ratio_to_the_peer(tmp_path):
         assert np.isfinite(value) and value > 0.0
     # The operator's push moved the policy along the path during the ticks.
     assert 0.0 < report["setup"]["learning_stack"]["progress_reached"] <= 1.0
+    # The Panda station and its floor ran the same simulated time (no timing
+    # thresholds: the machine is shared); the ratio is of their wall times.
+    panda = report["ours"]["panda_realtime"]
+    station, floor = panda["station"], panda["floor_inverse_dynamics_controller"]
+    assert station["simulated_s"] == floor["simulated_s"] == 3.0
+    assert panda["station_over_floor_wall"] == pytest.approx(
+        station["wall_s"] / floor["wall_s"]
+    )
 
 
 def test_bench_without_the_peer_says_so(monkeypatch, capsys):
