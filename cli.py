@@ -424,6 +424,11 @@ def _robot_scenario_options(scenario, args):
             raise ValueError(f"--passes must be >= 0, got {args.passes}")
         scenario.passes = scenario.passes[: args.passes]
     # A flag the scenario has no use for is an error, not silently dropped.
+    if getattr(args, "variant", None) is not None:
+        raise ValueError(
+            "--variant: the robot scenarios have their own variant "
+            "(panda-pih, panda-grinding: a; ur10-assembly: b; dual-lwr-poles: c)"
+        )
     if args.no_velocity_pass:
         if not hasattr(scenario, "velocity_profile"):
             raise ValueError("--no-velocity-pass: this scenario has no velocity pass")

@@ -171,11 +171,14 @@ def test_figures_takes_its_options(capsys):
 
 
 @pytest.mark.parametrize(
-    "flag", [["--no-velocity-pass"], ["--displacement", "d_normal"]], ids=str
+    "flag",
+    [["--no-velocity-pass"], ["--displacement", "d_normal"], ["--variant", "b"]],
+    ids=str,
 )
 def test_a_flag_the_scenario_cannot_use_is_an_error(flag, tmp_path, capsys):
-    # dual-lwr-poles has no velocity pass, and its displacement is fixed by
-    # its variant (c): the flag is refused by name before anything runs.
+    # dual-lwr-poles has no velocity pass, and its variant (c) and with it
+    # its displacement are fixed: the flag is refused by name before
+    # anything runs.
     argv = ["simulate", "dual-lwr-poles", "--out", str(tmp_path), *flag]
     assert main(argv) != 0
     assert flag[0] in capsys.readouterr().err
