@@ -1,9 +1,13 @@
 """The UR10 actuator assembly (Section IV, experiment 3): ``ur10-assembly``.
 
-STATUS: work in progress.  The station, the failing attempt, the guided
-passes, the replay, metrics.json and the plots run end to end; the
-refinement does not yet correct the path enough for the replay to insert
-(see "Findings" below).
+STATUS: work in progress; the success metric is NOT met on defaults.
+The station, the failing attempt, the guided passes, the replay,
+metrics.json (with the success metric, ``final_replay.success``) and the
+plots run end to end, chatter-free (reversal threshold 0.5), at a
+realtime factor of ~1; the guided passes bring the path to 1.0 mm of the
+bore's axis at the entry, not yet within the 0.3 mm clearance, and the
+bore below the entry is untaught, so the replay still lands on the rim
+(see "Findings").
 
 The station (:func:`make_ur10_station`): a MultibodyPlant (1 ms) and
 SceneGraph with the UR10 (:func:`~kinrefine.models.ur10.add_ur10`) under
@@ -23,8 +27,9 @@ guard for autonomous execution.
 Decisions:
 
 * **The part.**  tools.py has no cylindrical part and the stiff arm's
-  controller plant rebuilds the tool by kind, so the part is a Cylinder
-  (radius :data:`~kinrefine.models.environments.ACTUATOR_RADIUS`, 80 mm)
+  controller plant rebuilds the tool by kind, so the part is a geometry
+  (a chamfered prism, below; a Cylinder with ``part_chamfer_m`` = 0) of
+  radius :data:`~kinrefine.models.environments.ACTUATOR_RADIUS` (length 80 mm)
   registered on the peg's body, its end face at E, with the peg's box
   excluded from collisions with the housing: the controller's model and
   the sensor's load compensation stay exact (the 0.19 kg of the peg stand
@@ -38,38 +43,121 @@ Decisions:
   UR10's workspace.  The housing is displaced by ``housing_offset_m``
   (3 mm, -2 mm: 3.6 mm, twelve times the 0.3 mm clearance), so the part
   lands on the rim.
+* **The part's chamfer** (``part_chamfer_m``, 2 mm at 45 degrees): the
+  part is a 48-sided convex prism (vertices on the radius) whose tip edge
+  is chamfered, as the lead-in of a real actuator tube.  It catches a
+  lateral error up to chamfer + clearance = 2.3 mm; the housing's 3.6 mm
+  offset stays beyond it, so the attempt still lands flat on the rim
+  (stop at progress 0.877, 0.9 mm above the entry, as without it).
 * **The operator's button** (Section IV: K_l, k1, k2 set by a button at
-  the wrist): the free-space K_l (``free_space_learning_fraction`` 0.5, the
-  point scenario's default) while the progress is below
-  ``button_release_progress``, the contact K_l (``learning_fraction``)
-  beyond it.  k1 = 0.03 /N (a third of the default) and reversal
-  threshold 0.2 throughout: the stack's phase gains cannot change at run
-  time.
+  the wrist) and the gain schedule (:func:`scheduled_gain`, set every
+  ``gain_period_s`` = 10 ms by the session loop): below
+  ``button_release_progress`` (0.87, 4 mm above the entry) the free-space
+  K_l, kappa ``free_space_learning_fraction`` = 0.5 against the hand's
+  800 N/m, times min(|nu|, 1); beyond it the contact K_l, kappa
+  ``learning_fraction`` = 0.3 against the contact's effective stiffness
+  (:func:`effective_contact_stiffness`, 3.8e4 N/m, the wall in series
+  with the arm: K_l 48 times lower than in free space).  Why |nu|: the
+  stability analysis (:mod:`~kinrefine.systems.gain_scheduler`, closed
+  form (d)) puts the critical K_l nearly proportional to |nu|; at turns nu
+  passes through 0 while the RLS gain is high (P is reset at every sign
+  change).  Its worst case (rho at a reset) gives kappa* = 0.012 at 800
+  N/m and nu = 0.5 and 0.015 at 3.8e4 N/m; the real stack learns stably
+  far above that (rho falls as 1 / samples within a kernel's visit), so
+  the worst case with a margin would not learn at all: measured, the
+  free-space gain kappa = 0.5 x |nu| learns 3.6 -> 0.12 mm at progress
+  0.8 in two passes, monotonically.
+* **Phase gains**: k1 = 0.03 /N (a third of the default) and
+  ``reversal_threshold`` 0.5 (the default 0.05, previously 0.2): a reversal
+  needs a net push of 17.7 N against the running direction.  The contact's
+  upward push must then exceed the operator's push by that much to turn
+  the CDMP, which it does not on the rim: no chatter, no resynchronisation
+  (measured: 28.4 N steady for 40 s on the rim, 0 reversals; with 0.2, 75
+  reversals a second).  The price: the operator reverses only with a lead
+  above ~0.09 (push_gain 200 N per unit progress), so every turn of the
+  plan is at least 0.1 in progress away from where the robot is.
+* **The pass plan** (``passes``; (to, speed) or (to, speed, dwell)):
+  two passes over the hover and the descent above the housing, back to
+  0.7 and down to 0.875 (2 mm above the entry), the last leg slow (0.04
+  /s) so the robot arrives without overshooting into the rim; then the
+  entry pass: an operator who feels the rim does not keep pushing down
+  (a push at rest teaches nothing, see "Findings") but backs off and comes
+  again: four times down to 0.9 (onto the rim, pressing until the hand's
+  patience of 2 s ends) and back up to 0.78, each approach learning the
+  lateral offset above the entry from the hand and, on the chamfer, from
+  the contact.  The lateral transfer (progress 0.3-0.7) is left out:
+  turning at 0.6 made its error grow (3.2 -> 4.2 mm over two passes at
+  kappa 0.2), part of the offset there lying along the path, where d' of
+  eq (22) sees nothing.
 * **Contact force** in the metrics: the plant's point-contact forces on
   the tool body (:class:`~kinrefine.systems.tcp_signals.ContactForceOnBody`).
 * **Stability criterion** (:func:`contact_oscillation`): the RMS of the
   contact force's fast part (minus a 50 ms moving average) in 0.1 s
   windows in contact stays below 2 N and does not grow.
 
-Findings so far (measured, 2-core machine):
+Findings (measured on the 2-core machine, shared; the harness of the
+runs was the session loop of :func:`run_ur10_assembly`):
 
-* Realtime factor 0.5-0.8 in free space (C++ plant, IK QP and inverse
-  dynamics ~0.5 ms per step, the Python systems the rest).
+* Realtime factor 0.4-1.1 (0.5-0.9 typical; lower while other jobs run):
+  C++ plant, IK QP and inverse dynamics ~0.5 ms per step, the Python
+  systems the rest.  No resynchronisation storms on defaults.
 * The attempt trips the 30 N guard at progress 0.877, 0.9 mm above the
   entry (the rim), with a 123-135 N impact peak: the stiff arm's 10 ms
   lag at ~0.1 m/s against 3.8e4 N/m.  The contact's upward push then
   drives nu negative (eq 18 reads the contact wrench) and the policy backs
   off to zero force.
-* Free-space learning at kappa = 0.5 is weak on this stiff arm: the lateral
-  error at progress 0.85 fell from 3.6 to ~3.4 mm in one pass, the RMS
-  2.58 -> 2.37 mm.  Not yet understood (the hand's pull is 2.9 N; d' and
-  K_l as in the point scenario, whose variant b converges).
-* On the rim, the tangential loop (operator's push down, contact push up,
-  eq 18) chatters: nu crosses the reversal threshold tens of times a second
-  even at k1 = 0.03 /N, every crossing resynchronises a CDMP (~150 ms of
-  Python each) and the simulation slows to ~25 ms per step.  That is the
-  paper's "similar issue ... in the tangential direction", here through
-  k1, not K_l; the lateral loop through K_l was not reached in contact.
+* Free-space learning.  The earlier "weak learning" (3.6 -> 3.4 mm at
+  0.85) was the button: the contact kappa (0.05 against 800 N/m) applied
+  from progress 0.8, i.e. over the whole descent.  With the free-space
+  gain down to 0.87, lateral error of the refined policy after passes 1
+  and 2 [mm] (progress: 0.7, 0.8, 0.85, 0.87, 0.88, 0.9, 0.95):
+  kappa 0.5 x |nu|: 0.41, 0.24, 1.20, 2.04, 2.41, 2.97, 3.53 and
+  0.52, 0.12, 1.01, 1.69, 2.03, 2.61, 3.46; constant kappa 0.5 (turning
+  at 0.6 and 0.86): 0.8 mm 3.38 -> 0.59, 0.85 mm 2.40 -> 0.42, but 0.6
+  3.2 -> 7.0 mm (growing at the turn).  The error *below* the last turn
+  is the problem: the part's position at progress s is set by the forcing
+  up to ~0.08 earlier (the transformation system's lag), and the operator
+  cannot guide below the entry before the part is in the bore, so at the
+  entry (0.88) the error stays ~2 mm and it grows to 3.5 mm at the
+  insertion depth, which only contact can teach.
+* In contact the stiff robot cannot learn with the phase at rest.  On the
+  chamfer or the rim the operator's push and the contact's balance; with
+  the reversal hysteresis nu is held at exactly 0, the learner is gated
+  (rls_learner: learning needs nu != 0) and, more fundamentally, the
+  CDMP's transformation system runs in scaled time nu / tau, so a learned
+  forcing would not reach the pose anyway.  Measured: 28.4 N for 40 s,
+  the lateral contact force never learned away.  Only phase motion
+  (approach, back off, approach: deliberate turns) teaches in contact.
+* Defaults (``kinrefine simulate ur10-assembly``): lateral error at progress
+  0.8 / 0.85 / 0.87 / 0.88 (entry) / 0.9 / 0.95 [mm] after pass 2:
+  0.12 / 1.01 / 1.69 / 2.03 / 2.61 / 3.46; after the entry pass (four
+  approaches): 0.13 / 0.37 / 0.72 / 0.98 / 1.71 / 3.48.  Position RMS
+  2.58 -> 1.99 -> 1.95 -> 1.90 mm.  Entry pass: peak contact 14.3 N, stable
+  (fast-part RMS 1.6 N max, growth 0.02 over 105 windows), 9 reversals
+  in 46.6 s (the operator's turns).  Replay: trips on the rim (99.6 N
+  impact peak, the guard at 30 N; 0.9 mm above the entry): the entry is
+  still 1 mm off and the bore below it (0.9-1.0) is untaught, 1.7-3.6 mm
+  off, more than the 0.3 mm clearance plus the 0.8 mm a 30 N wall force
+  deflects.  Session 79 s simulated in 81 s (realtime factor 0.98).
+* Nine approaches instead of four (the same entry pass, ``passes[2]`` =
+  [(0.7, 0.15), (0.85, 0.1)] + [(0.9, 0.03), (0.78, 0.1)] * 9): entry
+  error 0.53 mm (0.85: 0.11, 0.87: 0.29, 0.9: 1.45 mm), still falling
+  about geometrically; 16.5 N peak, stable (228 windows), 19 reversals in
+  97.6 s; 130 s simulated in 119 s.  The replay still trips on the rim
+  (133 N peak).
+* Not yet found: a plan into the bore.  Passes pressing deeper (to 0.92,
+  0.95, 1.0 with wiggles) ran for over 600 s of wall time without
+  finishing (killed; no numbers): presumably chatter again once the part
+  is partly in.  Next: more entry approaches until the error at 0.88 is
+  below the 0.3 mm clearance, then slow legs into the bore with the
+  contact gain (walls), watching the reversals.
+* With k1 = 0.1 /N (turns of 0.04 possible at reversal 0.5) the operator
+  can wiggle at the entry (to 0.9, back to 0.86, three times): the first
+  approaches press 38 N on the chamfer with 6-9 reversals each, the later
+  ones chatter again (40 reversals a second, 70-110 N) as the learned
+  forcing winds up: the tangential loop (stiff contact, k1 x k_eff x path
+  speed ~ 370 /s against the arm's 10 ms lag) is the limit, as the
+  paper's "similar issue ... in the tangential direction" says.
 """
 
 from __future__ import annotations
@@ -82,8 +170,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from pydrake.common import MemoryFile
 from pydrake.common.eigen_geometry import Quaternion
-from pydrake.geometry import CollisionFilterDeclaration, Cylinder, GeometrySet
+from pydrake.geometry import (
+    CollisionFilterDeclaration,
+    Convex,
+    Cylinder,
+    GeometrySet,
+    InMemoryMesh,
+)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
@@ -146,18 +241,26 @@ class Ur10AssemblyScenario:
         insertion_depth_m: the policy's depth of E below the entry [m].
         bore_depth_m, clearance_m: the bore (add_actuator_housing).
         part_length_m: length of the actuator part [m].
+        part_chamfer_m: 45-degree chamfer of the part's tip edge [m]
+            (0: a plain Cylinder).
         contact_stiffness: point stiffness of the part and the housing
             [N/m] (5e4 N/m in series).
         force_limit_N: the guard of autonomous execution [N].
         depth_tolerance_m: |depth - insertion_depth_m| for success [m].
         blend_start, blend_end: progress over which the intended path
             turns from the policy to the displaced one.
-        passes: each pass a list of (target progress, speed [progress/s]).
+        passes: each pass a list of (target progress, speed
+            [progress/s]) or (target progress, speed, dwell [s]).
         learning_fraction: kappa of the contact K_l (wrench_gain against
-            the hand's stiffness).
-        free_space_learning_fraction: kappa while the button is pressed.
+            the contact's effective stiffness,
+            :func:`effective_contact_stiffness`).
+        free_space_learning_fraction: kappa while the button is pressed
+            (wrench_gain against the hand's stiffness).
         button_release_progress: the progress beyond which the contact
             K_l applies.
+        free_gain_follows_nu, contact_gain_follows_nu: scale that K_l by
+            min(|nu|, 1) (:func:`scheduled_gain`).
+        gain_period_s: how often the session loop sets K_l [s].
         operator, phase_controller: the hand and eq (18)'s gains.
         max_session_time: simulated limit of the guided session [s].
     """
@@ -171,6 +274,7 @@ class Ur10AssemblyScenario:
     bore_depth_m: float = 0.050
     clearance_m: float = 0.3e-3
     part_length_m: float = 0.08
+    part_chamfer_m: float = 2e-3
     contact_stiffness: float = 1e5
     force_limit_N: float = 30.0
     depth_tolerance_m: float = 1e-3
@@ -178,23 +282,26 @@ class Ur10AssemblyScenario:
     blend_end: float = 0.7
     passes: list = field(
         default_factory=lambda: [
-            [(0.5, 0.15), (1.0, 0.1)],
-            [(0.5, 0.15), (1.0, 0.1)],
-            [(0.5, 0.15), (1.0, 0.1)],
+            [(0.7, 0.15), (0.8, 0.1), (0.875, 0.04)],
+            [(0.7, 0.15), (0.8, 0.1), (0.875, 0.04)],
+            [(0.7, 0.15), (0.85, 0.1)] + [(0.9, 0.03), (0.78, 0.1)] * 4,
         ]
     )
-    learning_fraction: float = 0.05
+    learning_fraction: float = 0.3
     free_space_learning_fraction: float = 0.5
-    button_release_progress: float = 0.8
+    button_release_progress: float = 0.87
+    free_gain_follows_nu: bool = True
+    contact_gain_follows_nu: bool = False
+    gain_period_s: float = 0.01
     operator: OperatorParams = field(
         default_factory=lambda: OperatorParams(tolerance=0.003, patience=2.0)
     )
     phase_controller: PhaseControllerParams = field(
         default_factory=lambda: PhaseControllerParams(
-            k1=0.03, k2=0.2, reversal_threshold=0.2
+            k1=0.03, k2=0.2, reversal_threshold=0.5
         )
     )
-    max_session_time: float = 200.0
+    max_session_time: float = 90.0
 
     def __post_init__(self):
         if not self.bore_depth_m > self.insertion_depth_m > 0.0:
@@ -263,8 +370,9 @@ def intended_path(dmp: CartesianDmp, scenario: Ur10AssemblyScenario) -> TargetPa
 def _legs(scenario: Ur10AssemblyScenario):
     legs, pass_of_leg = [], []
     for index, legs_of_pass in enumerate(scenario.passes):
-        for to, speed in legs_of_pass:
-            legs.append(Leg(to=float(to), speed=float(speed)))
+        for to, speed, *dwell in legs_of_pass:
+            dwell = float(dwell[0]) if dwell else 0.0
+            legs.append(Leg(to=float(to), speed=float(speed), dwell=dwell))
             pass_of_leg.append(index)
     if not legs:
         # An operator who never takes hold (the replay station).
@@ -273,17 +381,38 @@ def _legs(scenario: Ur10AssemblyScenario):
     return legs, pass_of_leg
 
 
-def learning_gain(dmp: CartesianDmp, scenario: Ur10AssemblyScenario, fraction=None):
-    """K_l of d' (eq 22): ``fraction`` (default the scenario's) relative to
-    the operator's hand stiffness (:func:`~kinrefine.systems.rls_learner.
-    wrench_gain`)."""
+def learning_gain(
+    dmp: CartesianDmp,
+    scenario: Ur10AssemblyScenario,
+    fraction=None,
+    reference_stiffness=None,
+):
+    """K_l of d' (eq 22): ``fraction`` (default the scenario's contact
+    kappa) of :func:`~kinrefine.systems.rls_learner.wrench_gain` against
+    ``reference_stiffness`` (default the operator's hand, 800 N/m)."""
     fraction = scenario.learning_fraction if fraction is None else fraction
+    if reference_stiffness is None:
+        reference_stiffness = scenario.operator.translational_stiffness
     return wrench_gain(
         dmp.gains,
         fraction,
-        reference_stiffness=scenario.operator.translational_stiffness,
+        reference_stiffness=reference_stiffness,
         reference_rotational_stiffness=scenario.operator.rotational_stiffness,
     )
+
+
+def scheduled_gain(K_free, K_contact, progress, nu, scenario) -> np.ndarray:
+    """The learner's K_l at a tick (module docstring, "The button").
+
+    Before ``button_release_progress``: K_free times min(|nu|, 1) (the
+    critical gain of the loop is nearly proportional to |nu|,
+    :mod:`~kinrefine.systems.gain_scheduler`); beyond it K_contact,
+    times min(|nu|, 1) too if ``contact_gain_follows_nu``.
+    """
+    scale = min(abs(float(nu)), 1.0)
+    if progress < scenario.button_release_progress:
+        return K_free * (scale if scenario.free_gain_follows_nu else 1.0)
+    return K_contact * (scale if scenario.contact_gain_follows_nu else 1.0)
 
 
 @dataclass
@@ -308,6 +437,31 @@ class Ur10Station:
     K_l: np.ndarray
 
 
+PART_SIDES = 48
+"""Sides of the polygonal part (vertices on the radius: 4 um inside between)."""
+
+
+def part_obj(radius: float, length: float, chamfer: float, sides: int = PART_SIDES):
+    """OBJ text of the part in its frame C: z from -length/2 to +length/2,
+    the tip at +length/2, its edge chamfered at 45 degrees by ``chamfer``."""
+    rings = [(radius, -0.5 * length), (radius, 0.5 * length - chamfer)]
+    rings.append((radius - chamfer, 0.5 * length))
+    lines = []
+    for r, z in rings:
+        for k in range(sides):
+            a = 2.0 * math.pi * k / sides
+            lines.append(f"v {r * math.cos(a)!r} {r * math.sin(a)!r} {z!r}")
+    # Any faces will do: Drake takes the convex hull of the vertices.
+    for ring in range(len(rings) - 1):
+        for k in range(sides):
+            a, b = ring * sides + k + 1, ring * sides + (k + 1) % sides + 1
+            lines.append(f"f {a} {b} {b + sides} {a + sides}")
+    lines.append("f " + " ".join(str(k + 1) for k in reversed(range(sides))))
+    top = (len(rings) - 1) * sides
+    lines.append("f " + " ".join(str(top + k + 1) for k in range(sides)))
+    return "\n".join(lines) + "\n"
+
+
 def add_actuator_part(plant, tool, scenario: Ur10AssemblyScenario):
     """The actuator tube as the tool's working end (module docstring).
 
@@ -317,7 +471,11 @@ def add_actuator_part(plant, tool, scenario: Ur10AssemblyScenario):
     peg_geometries = plant.GetCollisionGeometriesForBody(tool.body)
     length = scenario.part_length_m
     X_SC = RigidTransform([0.0, 0.0, tool.length - 0.5 * length])
-    shape = Cylinder(ACTUATOR_RADIUS, length)
+    if scenario.part_chamfer_m > 0.0:
+        text = part_obj(ACTUATOR_RADIUS, length, scenario.part_chamfer_m)
+        shape = Convex(InMemoryMesh(mesh_file=MemoryFile(text, ".obj", "part")))
+    else:
+        shape = Cylinder(ACTUATOR_RADIUS, length)
     plant.RegisterVisualGeometry(
         tool.body, X_SC, shape, "actuator_part_visual", np.array((0.8, 0.8, 0.85, 1))
     )
@@ -667,20 +825,31 @@ def run_ur10_assembly(
     run = _start(station)
     wall_start = time.perf_counter()
     attempt = _run_autonomously(run, max_time=1.5 * dmp.tau)
-    snapshots = [{"time": run.time, "policy": dmp, "wall": 0.0}]
+    snapshots = [
+        {"time": run.time, "policy": dmp, "wall": 0.0, "resynchronisations": 0.0}
+    ]
 
     K_free = learning_gain(dmp, scenario, scenario.free_space_learning_fraction)
-    K_contact = learning_gain(dmp, scenario)
+    K_contact = learning_gain(
+        dmp, scenario, reference_stiffness=effective_contact_stiffness(station)
+    )
+    nu_port = station.stack.GetOutputPort("nu")
     station.operator.TakeHold(run.operator_context, run.progress())
     session_end = attempt["end"] + scenario.max_session_time
     clock = {"pass_wall": time.perf_counter()}
 
     def advance(dt):
-        # The paper's wrist button: the free-space gain until the release
-        # progress, the contact gain after it.
-        pressed = run.progress() < scenario.button_release_progress
-        station.stack.SetGain(run.stack_context, K_free if pressed else K_contact)
-        run.simulator.AdvanceTo(run.time + dt)
+        # The paper's wrist button (free-space gain until the release
+        # progress, the contact gain after it), the gain following |nu|,
+        # set every gain_period_s.
+        stop = run.time + dt
+        while run.time < stop - 1e-9:
+            nu = nu_port.Eval(run.stack_context)[0]
+            K = scheduled_gain(K_free, K_contact, run.progress(), nu, scenario)
+            station.stack.SetGain(run.stack_context, K)
+            run.simulator.AdvanceTo(min(run.time + scenario.gain_period_s, stop))
+
+    resyncs = station.stack.GetOutputPort("resynchronisations")
 
     def pass_ended():
         now = time.perf_counter()
@@ -689,6 +858,7 @@ def run_ur10_assembly(
                 "time": run.time,
                 "policy": station.stack.refined_policy(run.stack_context),
                 "wall": now - clock["pass_wall"],
+                "resynchronisations": float(resyncs.Eval(run.stack_context)[0]),
             }
         )
         clock["pass_wall"] = now
@@ -730,9 +900,14 @@ def run_ur10_assembly(
                     "duration_s": duration,
                     "realtime_factor": duration / snapshot["wall"],
                     "stability": contact_oscillation(times[window], contact[window]),
+                    "resynchronisations": snapshot["resynchronisations"]
+                    - snapshots[index - 1]["resynchronisations"],
+                    "lateral_error_m": lateral_errors(snapshot["policy"], station),
                 }
             )
             previous = snapshot["time"]
+        if index == 0:
+            entry["lateral_error_m"] = lateral_errors(snapshot["policy"], station)
         metrics["passes"].append(entry)
 
     replay, replay_logs = replay_policy(refined, scenario, target_for=dmp)
@@ -756,6 +931,23 @@ def run_ur10_assembly(
         replay_logs=replay_logs,
         snapshots=snapshots,
     )
+
+
+LATERAL_PROGRESS = (0.7, 0.8, 0.85, 0.87, 0.88, 0.9, 0.95, 1.0)
+"""Where :func:`lateral_errors` reads the policy: the hover, the descent,
+the entry (0.88) and the bore."""
+
+
+def lateral_errors(policy: CartesianDmp, station: Ur10Station) -> dict:
+    """Horizontal distance of ``policy`` (nu = 1) to the intended path at
+    the progress values of :data:`LATERAL_PROGRESS` [m], keyed "0.88" etc."""
+    rollout = policy.rollout(TIME_STEP, 1.0, duration=policy.tau)
+    errors = {}
+    for sigma in LATERAL_PROGRESS:
+        k = min(int(np.searchsorted(rollout.progress, sigma)), len(rollout.p) - 1)
+        target, _ = station.target.pose(sigma)
+        errors[f"{sigma:g}"] = float(np.linalg.norm((target - rollout.p[k])[:2]))
+    return errors
 
 
 def effective_contact_stiffness(station: Ur10Station) -> float:
@@ -789,7 +981,11 @@ def replay_policy(
 
     Returns the metrics (``depth_m``, ``max_force_N``, ``tripped``,
     ``success``, ``duration_s``, ``wall_s``, ``realtime_factor``,
-    ``stability``) and the logs.
+    ``stability``) and the logs.  ``success`` is the scenario's metric:
+    the guard did not trip, the depth is within ``depth_tolerance_m`` of
+    ``insertion_depth_m``, the peak contact force is below
+    ``force_limit_N`` and :func:`contact_oscillation` finds the contact
+    stable.
     """
     quiet = dataclasses.replace(scenario, passes=[])
     station = make_ur10_station(policy, quiet, target_for=target_for)
@@ -801,10 +997,12 @@ def replay_policy(
     depth = _depth(station, logs, outcome["end"])
     window = _window(times, outcome["start"], outcome["end"])
     max_force = float(contact[window].max()) if np.any(window) else 0.0
+    stability = contact_oscillation(times[window], contact[window])
     success = (
         not outcome["tripped"]
         and abs(depth - scenario.insertion_depth_m) <= scenario.depth_tolerance_m
         and max_force < scenario.force_limit_N
+        and stability["stable"]
     )
     duration = outcome["end"] - outcome["start"]
     return (
@@ -816,7 +1014,7 @@ def replay_policy(
             "duration_s": duration,
             "wall_s": outcome["wall"],
             "realtime_factor": duration / outcome["wall"],
-            "stability": contact_oscillation(times[window], contact[window]),
+            "stability": stability,
         },
         logs,
     )
@@ -926,8 +1124,10 @@ __all__ = [
     "effective_contact_stiffness",
     "housing_pose",
     "intended_path",
+    "lateral_errors",
     "make_ur10_station",
     "replay_policy",
     "run_ur10_assembly",
+    "scheduled_gain",
     "write_outputs",
 ]

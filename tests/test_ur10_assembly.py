@@ -1,10 +1,14 @@
-"""The UR10 assembly (``ur10-assembly``), shortened: one free-space pass.
+"""The UR10 assembly (``ur10-assembly``), shortened: one pass pressing on
+the rim, one free-space pass over the descent.
 
-Work in progress (see the module docstring): the session runs end to end,
-but the guided passes do not yet correct the path enough to insert, so the
-success of the final replay is an expected failure.  The pass stays above
-the housing (progress <= 0.78): on the rim the tangential loop chatters and
-the simulation slows to ~25 ms per step.  About 40 s of wall time.
+The success metric (final insertion: depth within tolerance, force below
+the limit, contact stable by :func:`contact_oscillation`) is computed in
+metrics.json but NOT met yet (module docstring, "Findings"): no test here
+claims it.  What the tests check: the attempt fails on the rim; in contact
+on the rim the tangential loop no longer chatters (reversal threshold 0.5:
+no resynchronisation storm, a steady force below the limit); the
+free-space pass learns the lateral offset above the bore.  32 s
+simulated, about 35-55 s of wall time on the shared 2-core machine.
 """
 
 import math
@@ -19,13 +23,24 @@ from kinrefine.diagrams.ur10_assembly import (
     contact_oscillation,
     housing_pose,
     intended_path,
+    part_obj,
     run_ur10_assembly,
+    scheduled_gain,
     write_outputs,
 )
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.tcp_signals import wrench_at_point
 
-SHORT = Ur10AssemblyScenario(passes=[[(0.5, 0.2), (0.78, 0.2)]], max_session_time=30.0)
+SHORT = Ur10AssemblyScenario(
+    passes=[
+        # From the attempt's stop (0.877, the CDMP backing off, direction -1):
+        # up, down onto the rim, press until the hand's patience ends, back.
+        [(0.8, 0.1), (0.9, 0.03), (0.78, 0.1)],
+        # Free space: the hover and the descent, down to 2 mm above the entry.
+        [(0.7, 0.15), (0.8, 0.1), (0.875, 0.04)],
+    ],
+    max_session_time=40.0,
+)
 
 
 @pytest.fixture(scope="module")
@@ -91,13 +106,80 @@ def test_before_refinement_the_part_lands_on_the_rim(session):
     assert attempt["max_force_N"] > SHORT.force_limit_N
 
 
-def test_the_path_error_falls(session):
-    passes = session.metrics["passes"]
-    # Measured 2.58 -> 2.37 mm RMS: weak (module docstring).
-    assert passes[-1]["position_rms_m"] < passes[0]["position_rms_m"]
+def test_the_gain_follows_nu_and_the_button():
+    K_free, K_contact = np.full(6, 2.0), np.full(6, 1.0)
+    below = SHORT.button_release_progress - 0.01
+    np.testing.assert_allclose(
+        scheduled_gain(K_free, K_contact, below, -0.5, SHORT), 1.0
+    )
+    np.testing.assert_allclose(
+        scheduled_gain(K_free, K_contact, below, 1.7, SHORT), 2.0
+    )
+    above = SHORT.button_release_progress + 0.01
+    # In contact the gain is constant (contact_gain_follows_nu False).
+    np.testing.assert_allclose(
+        scheduled_gain(K_free, K_contact, above, 0.1, SHORT), 1.0
+    )
 
 
-def test_free_space_passes_are_contact_free_and_stable(session):
-    for entry in session.metrics["passes"][1:]:
-        assert entry["max_force_N"] == 0.0
-        assert entry["stability"]["stable"]
+def test_the_part_is_a_chamfered_prism():
+    text = part_obj(0.02, 0.08, 2e-3, sides=8)
+    vertices = np.array(
+        [
+            [float(v) for v in line.split()[1:]]
+            for line in text.splitlines()
+            if line[0] == "v"
+        ]
+    )
+    radii = np.hypot(vertices[:, 0], vertices[:, 1])
+    tip = vertices[:, 2] == vertices[:, 2].max()
+    np.testing.assert_allclose(radii[tip], 0.018, rtol=1e-12)
+    np.testing.assert_allclose(radii[~tip], 0.02, rtol=1e-12)
+    # The catch (chamfer + clearance) stays below the housing's offset: the
+    # attempt must land on the rim.
+    offset = np.hypot(*SHORT.housing_offset_m[:2])
+    assert SHORT.part_chamfer_m + SHORT.clearance_m < offset
+
+
+def test_on_the_rim_the_contact_is_steady_without_chatter(session):
+    rim = session.metrics["passes"][1]
+    # Measured 18.7 N peak here (14.3 N in the default entry pass): the
+    # hand's push balanced by the contact; fast-part RMS 0.12 N over 21
+    # windows of 0.1 s, decaying (growth 0.43).
+    assert 5.0 < rim["max_force_N"] < SHORT.force_limit_N
+    assert rim["stability"]["stable"]
+    assert rim["stability"]["windows"] >= 10  # >= 1 s in contact
+    # Reversal threshold 0.2: ~75 reversals a second on the rim.  Now the
+    # operator's two turns (at 0.8 and on the rim), one spare.
+    assert rim["resynchronisations"] <= 3
+
+
+def test_the_free_space_pass_learns_the_offset_above_the_bore(session):
+    before = session.metrics["passes"][0]["lateral_error_m"]
+    after = session.metrics["passes"][-1]["lateral_error_m"]
+    np.testing.assert_allclose(before["0.8"], 3.61e-3, atol=0.05e-3)
+    # Measured 3.61 -> 1.20 (rim pass) -> 0.42 mm at progress 0.8.
+    assert after["0.8"] < 0.8e-3
+    # The entry (0.88) improves less, being below the last turn: measured
+    # 3.61 -> 1.58 -> 1.74 mm (far from the 0.3 mm clearance).
+    assert after["0.88"] < 0.85 * before["0.88"]
+    free = session.metrics["passes"][-1]
+    # The path error to the intended path (issue: per pass in metrics.json)
+    # falls: measured 2.58 -> 2.05 -> 1.91 mm RMS.
+    assert free["position_rms_m"] < 0.9 * session.metrics["passes"][0]["position_rms_m"]
+    assert free["max_force_N"] == 0.0
+    assert free["stability"]["stable"]
+    assert free["resynchronisations"] <= 3
+
+
+def test_the_success_metric_is_reported(session):
+    replay = session.metrics["final_replay"]
+    assert {"depth_m", "max_force_N", "tripped", "success", "stability"} <= set(replay)
+    expected = (
+        not replay["tripped"]
+        and abs(replay["depth_m"] - SHORT.insertion_depth_m) <= SHORT.depth_tolerance_m
+        and replay["max_force_N"] < SHORT.force_limit_N
+        and replay["stability"]["stable"]
+    )
+    assert replay["success"] == expected
+    assert session.metrics["simulation"]["realtime_factor"] > 0.2
