@@ -395,6 +395,16 @@ def _policy_path(policy, time_step: float = 1e-3) -> np.ndarray:
     return policy.rollout(time_step, 1.0).p
 
 
+def _session_paths(result) -> dict:
+    """The original, refined (with the learned speed) and intended paths of
+    E in a robot session's result."""
+    return {
+        "original": _policy_path(result.initial_policy),
+        "refined": _policy_path(result.final_policy),
+        "target": np.asarray(result.target.p),
+    }
+
+
 def panda_pih_replay_html(result, *, fps: float = DEFAULT_REPLAY_FPS, meshcat=None):
     """The replay of a ``panda-pih`` session
     (:class:`~kinrefine.diagrams.panda_refinement.PandaPihResult`): the
@@ -414,11 +424,7 @@ def panda_pih_replay_html(result, *, fps: float = DEFAULT_REPLAY_FPS, meshcat=No
         return scene["plant"], scene["scene_graph"], scene["robot"].model_instance
 
     parts = [("session", result.logs), ("final replay", result.replay_logs)]
-    paths = {
-        "original": _policy_path(result.initial_policy),
-        "refined": _policy_path(result.final_policy),
-        "target": np.asarray(result.target.p),
-    }
+    paths = _session_paths(result)
     # From the hole's side, in front of the arm: the descent unobstructed.
     return robot_replay_html(
         build_scene,
@@ -455,11 +461,7 @@ def panda_grinding_replay_html(
         parts.append(("original policy", result.replay_logs["initial_replay"]))
     parts.append(("session", result.logs))
     parts.append(("final replay", result.replay_logs["final_replay"]))
-    paths = {
-        "original": _policy_path(result.initial_policy),
-        "refined": _policy_path(result.final_policy),
-        "target": np.asarray(result.target.p),
-    }
+    paths = _session_paths(result)
     # In front of the shoe, across the path (which runs along the world's y).
     return robot_replay_html(
         build_scene,

@@ -146,10 +146,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.solvers import Solve
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     ConstantVectorSource,
@@ -169,6 +166,12 @@ from kinrefine.diagrams.scenario_files import (
     check_knots,
     check_number,
     check_passes,
+)
+from kinrefine.diagrams.station_run import (
+    StationRun,
+    run_autonomously,
+    solve_start_ik,
+    start_station,
 )
 from kinrefine.models.environments import (
     DEFAULT_STIFFNESS,
@@ -634,76 +637,20 @@ def solve_start_configuration(station: GrindingStation, plant_context) -> np.nda
     R_WE = RotationMatrix(Quaternion(x0[6:10] / np.linalg.norm(x0[6:10])))
     p_WP, n_W = station.shoe.path_point_W(0.0)
     p_WE = p_WP + DRUM_FACE_OFFSET * n_W
-    ik = InverseKinematics(plant, plant_context)
-    ik.AddPositionConstraint(
+    return solve_start_ik(
+        plant,
+        plant_context,
         station.tool.frame_E,
-        np.zeros(3),
-        plant.world_frame(),
-        p_WE - 1e-6,
-        p_WE + 1e-6,
+        RigidTransform(R_WE, p_WE),
+        robot,
+        "Panda",
     )
-    ik.AddOrientationConstraint(
-        station.tool.frame_E, RotationMatrix(), plant.world_frame(), R_WE, 1e-5
+
+
+def _start(station: GrindingStation, *, operator_holds: bool) -> StationRun:
+    return start_station(
+        station, solve_start_configuration, operator_holds=operator_holds
     )
-    program = ik.get_mutable_prog()
-    program.AddQuadraticErrorCost(np.eye(robot.num_positions), robot.q_home, ik.q())
-    program.SetInitialGuess(ik.q(), robot.q_home)
-    result = Solve(program)
-    if not result.is_success():
-        raise ValueError("the policy's start pose is out of the Panda's reach")
-    return result.GetSolution(ik.q())
-
-
-@dataclass
-class _Run:
-    """A station in a Simulator, with its contexts."""
-
-    station: GrindingStation
-    simulator: Simulator
-    root: object
-    stack_context: object
-    operator_context: object
-    drive_context: object
-    controller_context: object
-
-    @property
-    def time(self) -> float:
-        return self.root.get_time()
-
-    def progress(self) -> float:
-        port = self.station.stack.GetOutputPort("progress")
-        return float(port.Eval(self.stack_context)[0])
-
-    def tripped(self) -> bool:
-        port = self.station.drive.GetOutputPort("tripped")
-        return bool(port.Eval(self.drive_context)[0] > 0.5)
-
-    def leg(self) -> int:
-        port = self.station.operator.GetOutputPort("leg")
-        return int(port.Eval(self.operator_context)[0])
-
-
-def _start(station: GrindingStation, *, operator_holds: bool) -> _Run:
-    simulator = Simulator(station.diagram)
-    root = simulator.get_mutable_context()
-    plant_context = station.plant.GetMyMutableContextFromRoot(root)
-    q0 = solve_start_configuration(station, plant_context)
-    station.robot.SetPositions(station.plant, plant_context, q0)
-    run = _Run(
-        station=station,
-        simulator=simulator,
-        root=root,
-        stack_context=station.stack.GetMyMutableContextFromRoot(root),
-        operator_context=station.operator.GetMyMutableContextFromRoot(root),
-        drive_context=station.drive.GetMyMutableContextFromRoot(root),
-        controller_context=station.controller.GetMyMutableContextFromRoot(root),
-    )
-    if operator_holds:
-        station.operator.TakeHold(run.operator_context, 0.0)
-    else:
-        station.operator.LetGo(run.operator_context)
-    simulator.Initialize()
-    return run
 
 
 FORCE_MEDIAN_WINDOW = 21
@@ -749,31 +696,6 @@ def force_along_path(logs, start: float, end: float, scenario) -> dict:
     }
 
 
-def _run_autonomously(run: _Run, max_time: float, chunk: float = 0.05) -> dict:
-    """nu_cmd = 1, K_l = 0, until the guard trips or the policy has settled."""
-    station = run.station
-    station.stack.SetGain(run.stack_context, np.zeros(6))
-    station.drive.SetSpeed(run.drive_context, 1.0)
-    start, wall = run.time, time.perf_counter()
-    arrived = None
-    while run.time < start + max_time:
-        run.simulator.AdvanceTo(run.time + chunk)
-        if run.tripped():
-            break
-        if run.progress() >= 0.999:
-            arrived = run.time if arrived is None else arrived
-            if run.time - arrived >= 0.3:
-                break
-    station.drive.SetSpeed(run.drive_context, 0.0)
-    return {
-        "start": start,
-        "end": run.time,
-        "wall": time.perf_counter() - wall,
-        "tripped": run.tripped(),
-        "stop_progress": run.progress(),
-    }
-
-
 def replay_policy(
     policy: CartesianDmp, scenario: PandaGrindingScenario, shoe_variant: str
 ) -> tuple[dict, dict]:
@@ -788,7 +710,7 @@ def replay_policy(
         policy, scenario, shoe_variant=shoe_variant, with_operator=False
     )
     run = _start(station, operator_holds=False)
-    outcome = _run_autonomously(run, max_time=3.0 * policy.tau)
+    outcome = run_autonomously(run, 3.0 * policy.tau, chunk=0.05, settle_s=0.3)
     logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
     metrics = force_along_path(logs, outcome["start"], outcome["end"], scenario)
     force = np.linalg.norm(logs["f_contact"].data(), axis=0)

@@ -195,14 +195,11 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import (
     AddMultibodyPlantSceneGraph,
     MultibodyPlant,
 )
 from pydrake.multibody.tree import FixedOffsetFrame
-from pydrake.solvers import Solve
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -218,6 +215,12 @@ from kinrefine.diagrams.scenario_files import (
     check_knots,
     check_number,
     check_passes,
+)
+from kinrefine.diagrams.station_run import (
+    StationRun,
+    run_autonomously,
+    solve_start_ik,
+    start_station,
 )
 from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.models.environments import add_peg_hole
@@ -703,104 +706,20 @@ def make_panda_station(
 
 def solve_start_configuration(station: PandaStation, plant_context) -> np.ndarray:
     """Joint angles with E at the policy's start pose (IK from q_home)."""
-    plant, robot = station.plant, station.robot
     x0 = station.dmp.initial_state()
     X_WE = RigidTransform(Quaternion(x0[6:10] / np.linalg.norm(x0[6:10])), x0[0:3])
-    ik = InverseKinematics(plant, plant_context)
-    ik.AddPositionConstraint(
-        station.frame_E,
-        np.zeros(3),
-        plant.world_frame(),
-        X_WE.translation() - 1e-6,
-        X_WE.translation() + 1e-6,
+    return solve_start_ik(
+        station.plant, plant_context, station.frame_E, X_WE, station.robot, "Panda"
     )
-    ik.AddOrientationConstraint(
-        station.frame_E, RotationMatrix(), plant.world_frame(), X_WE.rotation(), 1e-5
-    )
-    program = ik.get_mutable_prog()
-    program.AddQuadraticErrorCost(np.eye(robot.num_positions), robot.q_home, ik.q())
-    program.SetInitialGuess(ik.q(), robot.q_home)
-    result = Solve(program)
-    if not result.is_success():
-        raise ValueError("the policy's start pose is out of the Panda's reach")
-    return result.GetSolution(ik.q())
 
 
-@dataclass
-class _Run:
-    """A station in a Simulator, with its contexts."""
-
-    station: PandaStation
-    simulator: Simulator
-    root: object
-    stack_context: object
-    operator_context: object
-    drive_context: object
-    controller_context: object
-
-    @property
-    def time(self) -> float:
-        return self.root.get_time()
-
-    def progress(self) -> float:
-        port = self.station.stack.GetOutputPort("progress")
-        return float(port.Eval(self.stack_context)[0])
-
-    def tripped(self) -> bool:
-        port = self.station.drive.GetOutputPort("tripped")
-        return bool(port.Eval(self.drive_context)[0] > 0.5)
-
-    def leg(self) -> int:
-        port = self.station.operator.GetOutputPort("leg")
-        return int(port.Eval(self.operator_context)[0])
+def _start(station: PandaStation) -> StationRun:
+    return start_station(station, solve_start_configuration)
 
 
-def _start(station: PandaStation) -> _Run:
-    diagram = station.diagram
-    simulator = Simulator(diagram)
-    root = simulator.get_mutable_context()
-    plant_context = station.plant.GetMyMutableContextFromRoot(root)
-    q0 = solve_start_configuration(station, plant_context)
-    station.robot.SetPositions(station.plant, plant_context, q0)
-    run = _Run(
-        station=station,
-        simulator=simulator,
-        root=root,
-        stack_context=station.stack.GetMyMutableContextFromRoot(root),
-        operator_context=station.operator.GetMyMutableContextFromRoot(root),
-        drive_context=station.drive.GetMyMutableContextFromRoot(root),
-        controller_context=station.controller.GetMyMutableContextFromRoot(root),
-    )
-    station.operator.LetGo(run.operator_context)
-    simulator.Initialize()
-    return run
-
-
-def _run_autonomously(run: _Run, max_time: float, chunk: float = 0.02) -> dict:
-    """nu_cmd = 1, K_l = 0, until the guard trips or the policy has settled."""
-    station = run.station
-    station.stack.SetGain(run.stack_context, np.zeros(6))
-    station.drive.SetSpeed(run.drive_context, 1.0)
-    start, wall = run.time, time.perf_counter()
-    arrived = None
-    while run.time < start + max_time:
-        run.simulator.AdvanceTo(run.time + chunk)
-        if run.tripped():
-            break
-        if run.progress() >= 0.999:
-            arrived = run.time if arrived is None else arrived
-            # Half a second for the transformation system to settle onto
-            # the end pose (its time constant is tau / 12.5 = 0.4 s).
-            if run.time - arrived >= 0.5:
-                break
-    station.drive.SetSpeed(run.drive_context, 0.0)
-    return {
-        "start": start,
-        "end": run.time,
-        "wall": time.perf_counter() - wall,
-        "tripped": run.tripped(),
-        "stop_progress": run.progress(),
-    }
+AUTONOMOUS_SETTLE_S = 0.5
+"""After arriving, the transformation system's settling onto the end pose
+(its time constant is tau / 12.5 = 0.4 s) before an autonomous run ends."""
 
 
 @dataclass
@@ -830,7 +749,9 @@ def run_panda_pih(scenario: PandaPihScenario | None = None) -> PandaPihResult:
     run = _start(station)
     wall_start = time.perf_counter()
 
-    attempt = _run_autonomously(run, max_time=1.5 * dmp.tau)
+    attempt = run_autonomously(
+        run, 1.5 * dmp.tau, chunk=0.02, settle_s=AUTONOMOUS_SETTLE_S
+    )
     phases = {"attempt": (attempt["start"], attempt["end"])}
     snapshots = [{"time": run.time, "policy": dmp, "wall": 0.0}]
 
@@ -976,7 +897,9 @@ def replay_policy(
     quiet = dataclasses.replace(scenario, passes=[], velocity_profile=[])
     station = make_panda_station(policy, quiet, hole_for=hole_for)
     run = _start(station)
-    outcome = _run_autonomously(run, max_time=3.0 * policy.tau)
+    outcome = run_autonomously(
+        run, 3.0 * policy.tau, chunk=0.02, settle_s=AUTONOMOUS_SETTLE_S
+    )
     logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
     kinematics = _Kinematics(station)
     contact = kinematics.contact_force(logs)

@@ -180,15 +180,18 @@ from pydrake.geometry import (
     InMemoryMesh,
 )
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.solvers import Solve
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from kinrefine.diagrams.pass_plan import run_pass_plan
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
+from kinrefine.diagrams.station_run import (
+    StationRun,
+    run_autonomously,
+    solve_start_ik,
+    start_station,
+)
 from kinrefine.models.demonstrations import Demonstration, peg_in_hole_approach
 from kinrefine.models.environments import (
     ACTUATOR_RADIUS,
@@ -631,104 +634,22 @@ def make_ur10_station(
 
 def solve_start_configuration(station: Ur10Station, plant_context) -> np.ndarray:
     """Joint angles with E at the policy's start pose (IK from q_home)."""
-    plant, robot = station.plant, station.robot
     x0 = station.dmp.initial_state()
     X_WE = RigidTransform(Quaternion(x0[6:10] / np.linalg.norm(x0[6:10])), x0[0:3])
-    frame_E = station.tool.frame_E
-    ik = InverseKinematics(plant, plant_context)
-    ik.AddPositionConstraint(
-        frame_E,
-        np.zeros(3),
-        plant.world_frame(),
-        X_WE.translation() - 1e-6,
-        X_WE.translation() + 1e-6,
+    return solve_start_ik(
+        station.plant, plant_context, station.tool.frame_E, X_WE, station.robot, "UR10"
     )
-    ik.AddOrientationConstraint(
-        frame_E, RotationMatrix(), plant.world_frame(), X_WE.rotation(), 1e-5
-    )
-    program = ik.get_mutable_prog()
-    program.AddQuadraticErrorCost(np.eye(robot.num_positions), robot.q_home, ik.q())
-    program.SetInitialGuess(ik.q(), robot.q_home)
-    result = Solve(program)
-    if not result.is_success():
-        raise ValueError("the policy's start pose is out of the UR10's reach")
-    return result.GetSolution(ik.q())
 
 
-@dataclass
-class _Run:
-    """A station in a Simulator, with its contexts."""
-
-    station: Ur10Station
-    simulator: Simulator
-    root: object
-    stack_context: object
-    operator_context: object
-    drive_context: object
-
-    @property
-    def time(self) -> float:
-        return self.root.get_time()
-
-    def progress(self) -> float:
-        port = self.station.stack.GetOutputPort("progress")
-        return float(port.Eval(self.stack_context)[0])
-
-    def tripped(self) -> bool:
-        port = self.station.drive.GetOutputPort("tripped")
-        return bool(port.Eval(self.drive_context)[0] > 0.5)
-
-    def leg(self) -> int:
-        port = self.station.operator.GetOutputPort("leg")
-        return int(port.Eval(self.operator_context)[0])
+def _start(station: Ur10Station) -> StationRun:
+    return start_station(station, solve_start_configuration)
 
 
-def _start(station: Ur10Station) -> _Run:
-    simulator = Simulator(station.diagram)
-    root = simulator.get_mutable_context()
-    plant_context = station.plant.GetMyMutableContextFromRoot(root)
-    q0 = solve_start_configuration(station, plant_context)
-    station.robot.SetPositions(station.plant, plant_context, q0)
-    run = _Run(
-        station=station,
-        simulator=simulator,
-        root=root,
-        stack_context=station.stack.GetMyMutableContextFromRoot(root),
-        operator_context=station.operator.GetMyMutableContextFromRoot(root),
-        drive_context=station.drive.GetMyMutableContextFromRoot(root),
-    )
-    station.operator.LetGo(run.operator_context)
-    simulator.Initialize()
-    return run
-
-
-def _run_autonomously(run: _Run, max_time: float, chunk: float = 0.02) -> dict:
-    """nu_cmd = 1, K_l = 0, until the guard trips or the policy has settled."""
-    station = run.station
-    station.stack.SetGain(run.stack_context, np.zeros(6))
-    station.drive.SetSpeed(run.drive_context, 1.0)
-    start, wall = run.time, time.perf_counter()
-    arrived = None
-    while run.time < start + max_time:
-        run.simulator.AdvanceTo(run.time + chunk)
-        if run.tripped():
-            # Let the stop settle (the contact's push backs the policy off).
-            run.simulator.AdvanceTo(run.time + 0.2)
-            break
-        if run.progress() >= 0.999:
-            arrived = run.time if arrived is None else arrived
-            # Half a second for the transformation system to settle onto
-            # the end pose (its time constant is tau / 12.5 = 0.4 s).
-            if run.time - arrived >= 0.5:
-                break
-    station.drive.SetSpeed(run.drive_context, 0.0)
-    return {
-        "start": start,
-        "end": run.time,
-        "wall": time.perf_counter() - wall,
-        "tripped": run.tripped(),
-        "stop_progress": run.progress(),
-    }
+def _run_autonomously(run: StationRun, max_time: float) -> dict:
+    # Half a second for the transformation system to settle onto the end
+    # pose (tau / 12.5 = 0.4 s); after a trip, 0.2 s for the stop to settle
+    # (the contact's push backs the policy off).
+    return run_autonomously(run, max_time, chunk=0.02, settle_s=0.5, after_trip_s=0.2)
 
 
 def contact_oscillation(
