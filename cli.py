@@ -217,16 +217,9 @@ def command_simulate(args) -> int:
         raise ValueError(
             f"give a scenario name ({', '.join(SCENARIO_NAMES)}) or --scenario FILE"
         )
-    elif args.scenario in PANDA_SCENARIOS:
-        kind = args.scenario
-        scenario = _panda_module(kind)[1]()
     elif args.scenario in ROBOT_SCENARIOS:
-        if args.replay:
-            raise ValueError(
-                "--replay is available for the point scenario only, and for "
-                f"{', '.join(PANDA_SCENARIOS)}; {args.scenario} has none yet"
-            )
-        return ROBOT_SCENARIOS[args.scenario](args)
+        kind = args.scenario
+        scenario = _robot_module(kind)[1]()
     elif args.scenario == "point":
         kind = "point"
         scenario = PointScenario(variant=args.variant or "a")
@@ -235,8 +228,8 @@ def command_simulate(args) -> int:
             f"scenario must be one of {', '.join(SCENARIO_NAMES)}, "
             f"got {args.scenario!r}"
         )
-    if kind in PANDA_SCENARIOS:
-        return _simulate_panda(kind, _robot_scenario_options(scenario, args), args)
+    if kind in ROBOT_SCENARIOS:
+        return _simulate_robot(kind, _robot_scenario_options(scenario, args), args)
     return _simulate_point(_with_overrides(scenario, args), args)
 
 
@@ -337,38 +330,57 @@ def _simulate_point(scenario, args) -> int:
     return 0
 
 
-PANDA_SCENARIOS = {
-    "panda-pih": ("kinrefine.diagrams.panda_refinement", "PandaPihScenario"),
-    "panda-grinding": ("kinrefine.diagrams.panda_grinding", "PandaGrindingScenario"),
+ROBOT_SCENARIOS = {
+    "panda-pih": (
+        "kinrefine.diagrams.panda_refinement",
+        "PandaPihScenario",
+        "run_panda_pih",
+    ),
+    "panda-grinding": (
+        "kinrefine.diagrams.panda_grinding",
+        "PandaGrindingScenario",
+        "run_panda_grinding",
+    ),
+    "ur10-assembly": (
+        "kinrefine.diagrams.ur10_assembly",
+        "Ur10AssemblyScenario",
+        "run_ur10_assembly",
+    ),
+    "dual-lwr-poles": (
+        "kinrefine.diagrams.dual_lwr",
+        "DualLwrPolesScenario",
+        "run_dual_lwr_poles",
+    ),
 }
-"""The Panda scenarios, run from their scenario dataclass (a scenario
-file's, or the default), with ``--replay``: kind -> (module, dataclass)."""
+"""The robot scenarios (Section IV), run from their scenario dataclass (a
+scenario file's, or the default), with ``--replay``: kind -> (module,
+dataclass, runner ``run(scenario, progress=...)``)."""
 
 
-def _panda_module(kind):
-    """(module, scenario dataclass) of the Panda scenario ``kind``."""
+def _robot_module(kind):
+    """(module, scenario dataclass, runner) of the robot scenario ``kind``."""
     import importlib
 
-    module_name, class_name = PANDA_SCENARIOS[kind]
+    module_name, class_name, runner = ROBOT_SCENARIOS[kind]
     module = importlib.import_module(module_name)
-    return module, getattr(module, class_name)
+    return module, getattr(module, class_name), getattr(module, runner)
 
 
-def _simulate_panda(kind, scenario, args) -> int:
-    """Run a Panda scenario: scenario.yaml, metrics, figures and, with
-    ``--replay``, the Meshcat replay (OUT/replay.html)."""
+def _simulate_robot(kind, scenario, args) -> int:
+    """Run a robot scenario: scenario.yaml, metrics, figures and, with
+    ``--replay``, the Meshcat replay (OUT/replay.html).  Progress goes to
+    the terminal (not with ``--quiet``, in CI or off a terminal)."""
     import dataclasses
 
+    from kinrefine.analysis.progress import ProgressReporter
     from kinrefine.diagrams.scenario_files import dump_scenario
 
     # Rebuilt, so that the dataclass validates the flags' changes.
     scenario = dataclasses.replace(scenario)
-    module, _ = _panda_module(kind)
+    module, _, runner = _robot_module(kind)
     out = Path(args.out)
-    if kind == "panda-pih":
-        result = module.run_panda_pih(scenario)
-    else:
-        result = module.run_panda_grinding(scenario)
+    with ProgressReporter(kind, quiet=args.quiet) as progress:
+        result = runner(scenario, progress=progress)
     written = [dump_scenario(scenario, out / "scenario.yaml")]
     if args.replay:
         from kinrefine.analysis.replay import write_robot_replay
@@ -387,13 +399,6 @@ def _simulate_panda(kind, scenario, args) -> int:
     return _report_robot_scenario(
         kind, result, module.write_outputs, args, written=written
     )
-
-
-def _simulate_panda_pih(args) -> int:
-    from kinrefine.diagrams.panda_refinement import PandaPihScenario
-
-    scenario = _robot_scenario_options(PandaPihScenario(), args)
-    return _simulate_panda("panda-pih", scenario, args)
 
 
 def _report_panda_pih(result, write_outputs, written, args) -> int:
@@ -442,37 +447,6 @@ def _robot_scenario_options(scenario, args):
     return scenario
 
 
-def _simulate_panda_grinding(args) -> int:
-    from kinrefine.diagrams.panda_grinding import PandaGrindingScenario
-
-    scenario = _robot_scenario_options(PandaGrindingScenario(), args)
-    return _simulate_panda("panda-grinding", scenario, args)
-
-
-def _simulate_dual_lwr_poles(args) -> int:
-    from kinrefine.diagrams.dual_lwr import (
-        DualLwrPolesScenario,
-        run_dual_lwr_poles,
-        write_outputs,
-    )
-
-    scenario = _robot_scenario_options(DualLwrPolesScenario(), args)
-    result = run_dual_lwr_poles(scenario)
-    return _report_robot_scenario("dual-lwr-poles", result, write_outputs, args)
-
-
-def _simulate_ur10_assembly(args) -> int:
-    from kinrefine.diagrams.ur10_assembly import (
-        Ur10AssemblyScenario,
-        run_ur10_assembly,
-        write_outputs,
-    )
-
-    scenario = _robot_scenario_options(Ur10AssemblyScenario(), args)
-    result = run_ur10_assembly(scenario)
-    return _report_robot_scenario("ur10-assembly", result, write_outputs, args)
-
-
 def _report_robot_scenario(name, result, write_outputs, args, written=()) -> int:
     written = [*written, *write_outputs(result, Path(args.out))]
     passes = result.metrics["passes"]
@@ -483,15 +457,6 @@ def _report_robot_scenario(name, result, write_outputs, args, written=()) -> int
     for path in written:
         print(f"wrote {path}")
     return 0
-
-
-ROBOT_SCENARIOS = {
-    "panda-pih": _simulate_panda_pih,
-    "panda-grinding": _simulate_panda_grinding,
-    "ur10-assembly": _simulate_ur10_assembly,
-    "dual-lwr-poles": _simulate_dual_lwr_poles,
-}
-"""``kinrefine simulate NAME`` for the robot scenarios: NAME -> runner(args)."""
 
 
 def command_bench(args) -> int:
@@ -560,8 +525,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         default=None,
         help="scenario YAML file, or the name of a shipped one (point_a, point_b, "
-        "point_c, panda_pih, panda_grinding; models/scenarios/); the other "
-        "options override it",
+        "point_c, panda_pih, panda_grinding, ur10_assembly, dual_lwr_poles; "
+        "models/scenarios/); the other options override it",
     )
     simulate.add_argument(
         "--variant",
@@ -595,8 +560,7 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--replay",
         action="store_true",
-        help="also write OUT/replay.html, a self-contained Meshcat replay "
-        "(point, panda-pih, panda-grinding)",
+        help="also write OUT/replay.html, a self-contained Meshcat replay",
     )
     simulate.add_argument(
         "--replay-fps",

@@ -11,8 +11,10 @@ Measured in one run, on the same demonstration and kernel count:
   system the scenarios run; :func:`build_fused_learning_stack`);
 * ``modular_learning_stack_step``: the same stack as its five modular
   systems (:func:`build_learning_stack`, described below);
-* ``panda_realtime``: the ``panda-pih`` station's realtime factor beside the
-  same plant under Drake's C++ InverseDynamicsController
+* ``panda_realtime``: the ``panda-pih`` station's realtime factor in free
+  motion and in a guided pass (the operator holding the tool), with the
+  station systems' compiled and Python backends, beside the same plant
+  under Drake's C++ InverseDynamicsController
   (:mod:`kinrefine.analysis.scenario_bench`);
 * ``peer_step``: ``movement_primitives.dmp.CartesianDMP.step`` (its compiled
   Cython step with RK4 for position), when the optional ``bench`` extra is
@@ -463,7 +465,9 @@ def run_benchmark(num_kernels: int = 50, repeats: int = 5, quick: bool = False) 
     report["ours"]["stability_map_30x30_s"] = time_stability_map(30)
     from kinrefine.analysis.scenario_bench import panda_realtime_factors
 
-    report["ours"]["panda_realtime"] = panda_realtime_factors(repeats=1 if quick else 3)
+    report["ours"]["panda_realtime"] = panda_realtime_factors(
+        repeats=1 if quick else 3, compare_python=not quick
+    )
     try:
         import movement_primitives  # noqa: F401
     except ImportError:
@@ -542,13 +546,41 @@ def format_report(report: dict) -> str:
         f"{ours['stability_map_30x30_s']:.2f} s (target: below 60 s)"
     )
     panda = ours["panda_realtime"]
+    floor = panda["floor_inverse_dynamics_controller"]
+    python = panda.get("python_backend")
     lines.append(
-        f"  panda-pih station, {panda['station']['simulated_s']:g} s of its "
-        f"policy: realtime factor {panda['station']['realtime_factor']:.2f} "
-        f"(target {panda['target_realtime_factor']:g}); the same plant under "
-        "Drake's InverseDynamicsController: "
-        f"{panda['floor_inverse_dynamics_controller']['realtime_factor']:.1f} "
-        f"(station / floor wall time {panda['station_over_floor_wall']:.1f})"
+        f"  panda-pih station (target realtime factor "
+        f"{panda['target_realtime_factor']:g}; station systems: "
+        f"{panda['backend']}"
+        + (
+            ""
+            if panda.get("kernel_first_call_s") is None
+            else f", kernels loaded in {panda['kernel_first_call_s']:.2f} s"
+        )
+        + "):"
+    )
+    for key, label in (
+        ("station", "free motion (its policy, no operator)"),
+        ("guided", "guided (operator holds and pushes)"),
+    ):
+        figures = panda[key]
+        line = (
+            f"    {label:40s} realtime factor {figures['realtime_factor']:5.2f}, "
+            f"{figures['cpu_us_per_tick']:6.1f} us/tick CPU"
+        )
+        if python is not None:
+            old = python[key]
+            line += (
+                f" (python backend {old['realtime_factor']:.2f}, "
+                f"{old['cpu_us_per_tick']:.1f} us/tick CPU)"
+            )
+        lines.append(line)
+    lines.append(
+        f"    {'floor: InverseDynamicsController':40s} realtime factor "
+        f"{floor['realtime_factor']:5.2f}, {floor['cpu_us_per_tick']:6.1f} us/tick "
+        "CPU "
+        f"(station / floor wall time {panda['station_over_floor_wall']:.1f}, "
+        f"guided {panda['guided_over_floor_wall']:.1f})"
     )
     lines.append("  reproduction error on the demonstration (RMS / max):")
     rows = [("kinrefine", ours["reproduction"])]

@@ -196,8 +196,10 @@ class _Run:
 
 
 def _faster(knots, factor: float = QUICK_PACE) -> list[list[float]]:
-    """(progress, speed) pairs with every speed multiplied by ``factor``."""
-    return [[float(to), float(speed) * factor] for to, speed in knots]
+    """(progress, speed) pairs with every speed multiplied by ``factor``; a
+    leg's dwell ([to, speed, dwell]) is dropped: quick mode presses at no
+    end of the path."""
+    return [[float(to), float(speed) * factor] for to, speed, *_ in knots]
 
 
 def _quick_changes(scenario, passes, keep_velocity_pass: bool) -> dict:

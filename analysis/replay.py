@@ -1,8 +1,9 @@
 """Meshcat replays of a refinement session as one self-contained HTML file.
 
 Robot scenarios (:func:`robot_replay_html`: ``panda-pih``,
-``panda-grinding``) draw the station's own SceneGraph, its illustration
-geometry (the arm, the tool, the hole or the shoe) through Drake's
+``panda-grinding``, ``ur10-assembly``, ``dual-lwr-poles``) draw the
+station's own SceneGraph, its illustration geometry (the arm or both arms,
+the tools, the hole, the shoe, the housing or the socket) through Drake's
 ``MeshcatVisualizer``, after the simulation: a plant of the same scene is
 posed from the logged joint angles at each frame while Meshcat records
 (``Meshcat.StartRecording``), so the simulation itself runs without a
@@ -12,8 +13,10 @@ with its collision meshes (``light_robot``): the Panda's visual COLLADA
 meshes would put 13.6 MB into every page, the STL collision meshes (as
 OBJ) 0.3 MB.  Measured on the default sessions: ``panda-pih`` 3.4 MB at 5
 fps and 4.5 MB at 15 fps, ``panda-grinding`` 3.2 and 4.0 MB (about 2.3 kB
-a frame over the 2.5 MB of viewer and scene); building a page takes about
-1 ms a frame.
+a frame over the 2.5 MB of viewer and scene); at 15 fps ``ur10-assembly``
+5.5 MB (1589 frames) and ``dual-lwr-poles`` 3.5 MB (370; the LWR 4 is drawn
+from primitives, recoloured: :func:`recolour_bodies`); building a page
+takes about 1 ms a frame.
 
 The point scenario has no robot arm and no SceneGraph to visualize, so the
 replay is drawn directly: the tool body, the Frenet-Serret frame at the
@@ -277,6 +280,26 @@ def make_translucent(plant, scene_graph, body, alpha: float) -> None:
         scene_graph.AssignRole(source, geometry, properties)
 
 
+def recolour_bodies(plant, scene_graph, instance, colour: Rgba) -> None:
+    """Draw every body of ``instance`` in ``colour`` (its illustration
+    geometry's diffuse colour), in ``scene_graph``'s model before the
+    diagram is built: the LWR 4's KUKA orange would be taken for the
+    refined path's orange."""
+    from pydrake.geometry import IllustrationProperties, Role
+
+    inspector = scene_graph.model_inspector()
+    source = plant.get_source_id()
+    for body_index in plant.GetBodyIndices(instance):
+        frame = plant.GetBodyFrameIdOrThrow(body_index)
+        for geometry in inspector.GetGeometries(frame, Role.kIllustration):
+            properties = IllustrationProperties(
+                inspector.GetIllustrationProperties(geometry)
+            )
+            properties.UpdateProperty("phong", "diffuse", colour)
+            scene_graph.RemoveRole(source, geometry, Role.kIllustration)
+            scene_graph.AssignRole(source, geometry, properties)
+
+
 def robot_replay_html(
     build_scene,
     parts,
@@ -285,20 +308,24 @@ def robot_replay_html(
     fps: float = DEFAULT_REPLAY_FPS,
     meshcat: Meshcat | None = None,
     light_robot: bool = True,
+    robot_colour: Rgba | None = None,
     camera_offset=(0.7, -0.8, 0.45),
+    camera_target=None,
 ) -> tuple[str, dict]:
     """The replay page of a robot scenario, keyed from logged joint states.
 
     Args:
         build_scene: ``build_scene(builder) -> (plant, scene_graph,
-            model_instance)``: adds the finalized MultibodyPlant and
-            SceneGraph of the station every part ran on (the robot's
-            positions are the first ones of its logged state ``q``).
+            robots)``: adds the finalized MultibodyPlant and SceneGraph of
+            the station every part ran on.  ``robots`` is the robot's model
+            instance (its positions are the first ones of the logged state
+            ``q``) or a tuple of the robots' instances (``q`` is then the
+            whole plant's state, the two LWR 4 of ``dual-lwr-poles``).
         parts: (label, logs) pairs played one after the other, the last
             frame of each held :data:`REPLAY_GAP_S`; each ``logs`` has
             ``q`` (the robot's state), ``cdmp`` (the stack's CDMP state:
-            the desired position) and ``frame`` (R_WF, column-major),
-            logged at the same times.
+            the desired position) or ``p_WD`` (that position itself) and
+            ``frame`` (R_WF, column-major), logged at the same times.
         paths: name -> (K, 3) points of the lines to draw, names of
             :data:`PATH_COLOURS`.
         fps: frames per second (> 0): the logs are sampled at this rate.
@@ -307,8 +334,10 @@ def robot_replay_html(
             (the Panda's: 0.13 MB of STL) instead of the visual ones (10 MB
             of COLLADA, 13.6 MB in the page); the tool and the environment
             keep their illustration geometry and colours.
-        camera_offset: the camera from the paths' centre, which it looks at
-            [m].
+        robot_colour: draw the robots' links in this colour
+            (:func:`recolour_bodies`), or keep theirs (None).
+        camera_offset: the camera from the point it looks at [m].
+        camera_target: that point [m]; None: the paths' centre.
 
     Returns:
         The self-contained HTML (``Meshcat.StaticHtml``) and statistics:
@@ -339,9 +368,15 @@ def robot_replay_html(
     meshcat.SetObject(f"{root}/desired", Sphere(0.005), Rgba(0.95, 0.75, 0.10, 1.0))
 
     builder = DiagramBuilder()
-    plant, scene_graph, instance = build_scene(builder)
+    plant, scene_graph, robots = build_scene(builder)
+    whole_plant = isinstance(robots, tuple | list)
+    instances = tuple(robots) if whole_plant else (robots,)
     if light_robot:
-        _draw_robot_with_collision_meshes(plant, scene_graph, instance)
+        for instance in instances:
+            _draw_robot_with_collision_meshes(plant, scene_graph, instance)
+    if robot_colour is not None:
+        for instance in instances:
+            recolour_bodies(plant, scene_graph, instance, robot_colour)
     params = MeshcatVisualizerParams(
         role=Role.kIllustration,
         prefix="replay_scene",
@@ -353,7 +388,13 @@ def robot_replay_html(
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     vis_context = visualizer.GetMyContextFromRoot(context)
-    n = plant.num_positions(instance)
+    n = plant.num_positions() if whole_plant else plant.num_positions(robots)
+
+    def set_positions(q):
+        if whole_plant:
+            plant.SetPositions(plant_context, q)
+        else:
+            plant.SetPositions(plant_context, robots, q)
 
     meshcat.StartRecording(
         frames_per_second=fps, set_visualizations_while_recording=False
@@ -361,7 +402,11 @@ def robot_replay_html(
     frame, spans = 0, {}
     for index, (label, logs) in enumerate(parts):
         times = logs["q"].sample_times()
-        q, cdmp, R_WF = logs["q"].data(), logs["cdmp"].data(), logs["frame"].data()
+        q, R_WF = logs["q"].data(), logs["frame"].data()
+        if "cdmp" in logs:
+            desired = logs["cdmp"].data()[IDX.p]
+        else:
+            desired = logs["p_WD"].data()
         sample_times = np.arange(times[0], times[-1] + 0.5 / fps, 1.0 / fps)
         indices = np.clip(np.searchsorted(times, sample_times), 0, times.size - 1)
         hold = round(REPLAY_GAP_S * fps) if index + 1 < len(parts) else 0
@@ -370,9 +415,9 @@ def robot_replay_html(
             # Mid-frame times: the recording floors t * fps to the frame.
             t = (frame + 0.5) / fps
             context.SetTime(t)
-            plant.SetPositions(plant_context, instance, q[:n, i])
+            set_positions(q[:n, i])
             visualizer.ForcedPublish(vis_context)
-            p_WD = np.asarray(cdmp[IDX.p, i], dtype=float)
+            p_WD = np.asarray(desired[:, i], dtype=float)
             meshcat.SetTransform(f"{root}/desired", RigidTransform(p_WD), t)
             meshcat.SetTransform(f"{root}/fs_frame", _frame_pose(R_WF[:, i], p_WD), t)
             frame += 1
@@ -380,8 +425,11 @@ def robot_replay_html(
     meshcat.StopRecording()
     meshcat.PublishRecording()
 
-    everything = np.vstack([np.asarray(p, dtype=float) for p in paths.values()])
-    centre = 0.5 * (everything.min(axis=0) + everything.max(axis=0))
+    if camera_target is None:
+        everything = np.vstack([np.asarray(p, dtype=float) for p in paths.values()])
+        centre = 0.5 * (everything.min(axis=0) + everything.max(axis=0))
+    else:
+        centre = np.asarray(camera_target, dtype=float)
     meshcat.SetCameraPose(centre + np.asarray(camera_offset, dtype=float), centre)
     html = meshcat.StaticHtml()
     return html, {
@@ -473,16 +521,134 @@ def panda_grinding_replay_html(
     )
 
 
+DUAL_LWR_CAMERA_OFFSET = (0.35, -0.15, 0.45)
+"""The dual-lwr-poles camera from the paths' centre [m]: from above the
+poles, in front of the pair; both wrists, the socket and the carry's paths
+(15 cm across, 1.2 m between the arms) in view."""
+
+
+def dual_lwr_poles_replay_html(
+    result, *, fps: float = DEFAULT_REPLAY_FPS, meshcat=None
+):
+    """The replay of a ``dual-lwr-poles`` session
+    (:class:`~kinrefine.diagrams.dual_lwr.DualLwrPolesResult`): both LWR 4,
+    their pole grippers and the socket on pole 2; the guided session, then
+    the insertion (if it ran); the paths of the absolute frame (original,
+    refined, intended) and the Frenet-Serret frame at its desired pose.
+
+    Returns (html, statistics) as :func:`robot_replay_html`.
+    """
+    from kinrefine.diagrams.dual_lwr import add_dual_lwr_scene
+
+    station = result.station.scenario
+
+    def build_scene(builder):
+        scene = add_dual_lwr_scene(builder, station)
+        arms = tuple(arm.model_instance for arm in scene["arms"])
+        return scene["plant"], scene["scene_graph"], arms
+
+    parts = [("session", result.logs)]
+    if result.insertion_logs is not None:
+        parts.append(("insertion", result.insertion_logs))
+    paths = {
+        "original": _policy_path(result.initial_policy),
+        "refined": _policy_path(result.refined_policy),
+        "target": np.asarray(result.target.p),
+    }
+    # The arms drawn light: the LWR 4's orange is the refined path's colour.
+    return robot_replay_html(
+        build_scene,
+        parts,
+        paths,
+        fps=fps,
+        meshcat=meshcat,
+        robot_colour=ROBOT_COLOUR,
+        camera_offset=DUAL_LWR_CAMERA_OFFSET,
+    )
+
+
+def _add_ur10_scene(builder, scenario):
+    """The ``ur10-assembly`` station's plant and SceneGraph (finalized): the
+    UR10, the peg with the actuator part, the displaced housing; the
+    plant that :func:`~kinrefine.diagrams.ur10_assembly.make_ur10_station`
+    builds, without its collision filter (drawing needs none)."""
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+
+    from kinrefine.diagrams import ur10_assembly
+    from kinrefine.models.environments import add_actuator_housing
+    from kinrefine.models.tools import add_tool
+    from kinrefine.models.ur10 import add_ur10
+
+    plant, scene_graph = AddMultibodyPlantSceneGraph(
+        builder, time_step=ur10_assembly.TIME_STEP
+    )
+    robot = add_ur10(plant)
+    tool = add_tool(
+        plant, robot, "peg", point_contact_stiffness=scenario.contact_stiffness
+    )
+    ur10_assembly.add_actuator_part(plant, tool, scenario)
+    add_actuator_housing(
+        plant,
+        X_WH=ur10_assembly.housing_pose(scenario),
+        clearance=scenario.clearance_m,
+        depth=scenario.bore_depth_m,
+        stiffness=scenario.contact_stiffness,
+    )
+    plant.Finalize()
+    return plant, scene_graph, robot.model_instance
+
+
+UR10_CAMERA_OFFSET = (0.3, 0.1, 0.15)
+"""The ur10-assembly camera from the bore's entry [m]: beyond the housing,
+a little above, looking back at the arm: the descent and the entry in view
+(the paths part by millimetres only there)."""
+
+
+def ur10_assembly_replay_html(result, *, fps: float = DEFAULT_REPLAY_FPS, meshcat=None):
+    """The replay of a ``ur10-assembly`` session
+    (:class:`~kinrefine.diagrams.ur10_assembly.Ur10AssemblyResult`): the
+    UR10 with the peg and the actuator part, the displaced housing; the
+    failing attempt and the guided passes, then the final replay of the
+    refined policy; the paths of E (original, refined, intended).
+
+    Returns (html, statistics) as :func:`robot_replay_html`.
+    """
+    if result.scenario is None:
+        raise ValueError("the result carries no scenario to rebuild the scene from")
+    parts = [("session", result.logs), ("final replay", result.replay_logs)]
+    paths = {
+        "original": _policy_path(result.initial_policy),
+        "refined": _policy_path(result.refined_policy),
+        "target": np.asarray(result.target.p),
+    }
+    return robot_replay_html(
+        lambda builder: _add_ur10_scene(builder, result.scenario),
+        parts,
+        paths,
+        fps=fps,
+        meshcat=meshcat,
+        camera_offset=UR10_CAMERA_OFFSET,
+        camera_target=result.X_WH.translation(),
+    )
+
+
 def write_robot_replay(result, path, *, fps: float = DEFAULT_REPLAY_FPS):
-    """Write the replay of a ``panda-pih`` or ``panda-grinding`` result to
-    ``path`` (atomically); returns (path, statistics)."""
+    """Write the replay of a robot scenario's result (``panda-pih``,
+    ``panda-grinding``, ``ur10-assembly``, ``dual-lwr-poles``) to ``path``
+    (atomically); returns (path, statistics)."""
+    from kinrefine.diagrams.dual_lwr import DualLwrPolesResult
     from kinrefine.diagrams.panda_grinding import PandaGrindingResult
     from kinrefine.diagrams.panda_refinement import PandaPihResult
+    from kinrefine.diagrams.ur10_assembly import Ur10AssemblyResult
 
     if isinstance(result, PandaPihResult):
         html, statistics = panda_pih_replay_html(result, fps=fps)
     elif isinstance(result, PandaGrindingResult):
         html, statistics = panda_grinding_replay_html(result, fps=fps)
+    elif isinstance(result, DualLwrPolesResult):
+        html, statistics = dual_lwr_poles_replay_html(result, fps=fps)
+    elif isinstance(result, Ur10AssemblyResult):
+        html, statistics = ur10_assembly_replay_html(result, fps=fps)
     else:
         raise TypeError(f"no robot replay for a {type(result).__name__}")
     return atomic_write_text(path, html), statistics
@@ -497,11 +663,14 @@ __all__ = [
     "DEFAULT_REPLAY_FPS",
     "REPLAY_GAP_S",
     "add_triad",
+    "dual_lwr_poles_replay_html",
     "make_translucent",
     "panda_grinding_replay_html",
     "panda_pih_replay_html",
     "point_replay_html",
+    "recolour_bodies",
     "robot_replay_html",
+    "ur10_assembly_replay_html",
     "write_point_replay",
     "write_robot_replay",
 ]

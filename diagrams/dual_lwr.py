@@ -82,7 +82,13 @@ assembled but for the 30 mm gap); the operator wants the carry to pass an
 obstacle and refines the absolute path in passes back and forth by guiding
 the pole tip (tool 1) by the hand; arm 2 follows through the relative
 coordinates, and the relative pose (the pole tip 30 mm before the socket,
-on its axis) is held within the socket's tolerance throughout.
+on its axis) is held within the socket's tolerance throughout.  Its
+parameters (:class:`DualLwrPolesScenario`, the station's
+:class:`DualLwrScenario` nested) read from a scenario file
+(``models/scenarios/dual_lwr_poles.yaml``, ``kinrefine simulate --scenario
+dual_lwr_poles``); ``--replay`` draws both arms, the poles, the socket and
+the absolute paths in Meshcat (:mod:`kinrefine.analysis.replay`, from the
+``q`` and ``frame`` logs and :func:`add_dual_lwr_scene`).
 
 * **The hand is the HumanOperator, not a Push.**  A Push is a wrench
   constant over an interval: it cannot follow a path, turn, or pull toward
@@ -253,6 +259,13 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from kinrefine.diagrams.pass_plan import run_pass_plan
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
+from kinrefine.diagrams.scenario_files import (
+    check_choice,
+    check_integer,
+    check_number,
+    check_passes,
+    check_vector,
+)
 from kinrefine.models.environments import add_pole_socket
 from kinrefine.models.lwr4 import add_dual_lwr4
 from kinrefine.models.tools import add_tool
@@ -279,7 +292,7 @@ from kinrefine.systems.phase_controller import PhaseControllerParams
 from kinrefine.systems.point_wrench_applier import PointWrenchApplier
 from kinrefine.systems.quaternions import quat_exp, quat_multiply
 from kinrefine.systems.refinement_stack import RefinementStack
-from kinrefine.systems.rls_learner import RlsParams, displacement_gain
+from kinrefine.systems.rls_learner import REGRESSORS, RlsParams, displacement_gain
 from kinrefine.systems.tcp_signals import ContactForceOnBody
 
 FS_MIN_SPEED = 0.01
@@ -316,18 +329,22 @@ class DualLwrScenario:
         time_step: of the plant, the controllers and both CDMPs [s]
             (module docstring: the relative stiffness needs 0.5 ms).
         log_period: of the loggers [s]; None logs every ``time_step``.
+
+    Readable from a scenario file (the ``station`` of a ``dual-lwr-poles``
+    file, :mod:`kinrefine.diagrams.scenario_files`): the tuples are YAML
+    lists; the validation's messages name the field.
     """
 
     spacing: float = 1.2
-    start_position: tuple = (0.5, 0.0, 0.5)
+    start_position: tuple[float, float, float] = (0.5, 0.0, 0.5)
     gap: float = 0.03
-    carry_offset: tuple = (0.08, 0.0, -0.12)
+    carry_offset: tuple[float, float, float] = (0.08, 0.0, -0.12)
     carry_yaw_deg: float = 10.0
     duration: float = 4.0
     num_kernels: int = 20
     arm_gains: ImpedanceGains = LWR_GAINS
     relative_translational_stiffness: float = 3e4
-    relative_rotational_stiffness: tuple = (1000.0, 1000.0, 20.0)
+    relative_rotational_stiffness: tuple[float, float, float] = (1000.0, 1000.0, 20.0)
     time_step: float = 5e-4
     clearance: float = 0.5e-3
     learning_fraction: float = 0.5
@@ -337,6 +354,37 @@ class DualLwrScenario:
         default_factory=PhaseControllerParams
     )
     log_period: float | None = None
+
+    def __post_init__(self):
+        positive = {"low": 0.0, "low_open": True}
+        for name in (
+            "spacing",
+            "gap",
+            "duration",
+            "relative_translational_stiffness",
+            "time_step",
+            "clearance",
+            "gamma",
+        ):
+            check_number(name, getattr(self, name), **positive)
+        self.start_position = check_vector("start_position", self.start_position)
+        self.carry_offset = check_vector("carry_offset", self.carry_offset)
+        check_number("carry_yaw_deg", self.carry_yaw_deg)
+        check_integer("num_kernels", self.num_kernels, low=2)
+        if not isinstance(self.arm_gains, ImpedanceGains):
+            raise ValueError(
+                f"arm_gains must be an ImpedanceGains, got {self.arm_gains!r}"
+            )
+        self.relative_rotational_stiffness = check_vector(
+            "relative_rotational_stiffness",
+            self.relative_rotational_stiffness,
+            what="[across, across, about the pole axis] [N m/rad], positive",
+            **positive,
+        )
+        check_number("learning_fraction", self.learning_fraction, low=0.0, high=1.0)
+        check_choice("regressor", self.regressor, REGRESSORS)
+        if self.log_period is not None:
+            check_number("log_period", self.log_period, **positive)
 
     @property
     def relative_position_tolerance_m(self) -> float:
@@ -501,8 +549,58 @@ def solve_start_configuration(plant, context, arms, frames, poses) -> np.ndarray
     program.SetInitialGuess(ik.q(), plant.GetPositions(context))
     result = Solve(program)
     if not result.is_success():
+        # SNOPT can stop at its iteration limit short of a solution: poses
+        # 1e-16 apart (a refined policy's end and the original's) solved
+        # and failed.  Once more from where it stopped; that converges.
+        program.SetInitialGuess(ik.q(), result.GetSolution(ik.q()))
+        result = Solve(program)
+    if not result.is_success():
         raise ValueError("the start poses are out of the arms' reach")
     return result.GetSolution(ik.q())
+
+
+def add_dual_lwr_scene(builder: DiagramBuilder, scenario: DualLwrScenario) -> dict:
+    """The station's MultibodyPlant and SceneGraph in ``builder`` (finalized):
+    both arms, their pole grippers and the socket on pole 2.  Also what the
+    replay draws (:mod:`kinrefine.analysis.replay`).
+
+    Returns a dict: ``plant``, ``scene_graph``, ``arms``, ``tools``,
+    ``frames`` (tool frames 1 and 2) and ``socket``.
+    """
+    plant, scene_graph = AddMultibodyPlantSceneGraph(
+        builder, time_step=scenario.time_step
+    )
+    arms = add_dual_lwr4(plant, spacing=scenario.spacing, names=("lwr4_1", "lwr4_2"))
+    tools = tuple(add_tool(plant, arm, "pole_gripper") for arm in arms)
+    # The socket sits beyond pole 2's tip (1 mm clear of it), its mouth
+    # facing pole 1.
+    X_S2H = RigidTransform(
+        [0.0, 0.0, tools[1].length + SOCKET_DEPTH + SOCKET_BOTTOM + 1e-3]
+    )
+    socket = add_pole_socket(
+        plant,
+        X_WH=X_S2H,
+        clearance=scenario.clearance,
+        depth=SOCKET_DEPTH,
+        bottom_thickness=SOCKET_BOTTOM,
+        parent_frame=tools[1].frame_S,
+    )
+    frame_2 = plant.AddFrame(
+        FixedOffsetFrame(
+            "socket_mouth",
+            tools[1].frame_S,
+            X_S2H @ RigidTransform(RotationMatrix.MakeXRotation(math.pi)),
+        )
+    )
+    plant.Finalize()
+    return {
+        "plant": plant,
+        "scene_graph": scene_graph,
+        "arms": arms,
+        "tools": tools,
+        "frames": (tools[0].frame_E, frame_2),
+        "socket": socket,
+    }
 
 
 def make_dual_lwr_station(
@@ -545,33 +643,10 @@ def make_dual_lwr_station(
     relative_policy = fitted_relative if relative_policy is None else relative_policy
 
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(
-        builder, time_step=scenario.time_step
-    )
-    arms = add_dual_lwr4(plant, spacing=scenario.spacing, names=("lwr4_1", "lwr4_2"))
-    tools = tuple(add_tool(plant, arm, "pole_gripper") for arm in arms)
-    # The socket sits beyond pole 2's tip (1 mm clear of it), its mouth
-    # facing pole 1.
-    X_S2H = RigidTransform(
-        [0.0, 0.0, tools[1].length + SOCKET_DEPTH + SOCKET_BOTTOM + 1e-3]
-    )
-    socket = add_pole_socket(
-        plant,
-        X_WH=X_S2H,
-        clearance=scenario.clearance,
-        depth=SOCKET_DEPTH,
-        bottom_thickness=SOCKET_BOTTOM,
-        parent_frame=tools[1].frame_S,
-    )
-    frame_2 = plant.AddFrame(
-        FixedOffsetFrame(
-            "socket_mouth",
-            tools[1].frame_S,
-            X_S2H @ RigidTransform(RotationMatrix.MakeXRotation(math.pi)),
-        )
-    )
-    frames = (tools[0].frame_E, frame_2)
-    plant.Finalize()
+    scene = add_dual_lwr_scene(builder, scenario)
+    plant, scene_graph = scene["plant"], scene["scene_graph"]
+    arms, tools, frames = scene["arms"], scene["tools"], scene["frames"]
+    socket = scene["socket"]
 
     context = plant.CreateDefaultContext()
     x0 = absolute_policy.initial_state()
@@ -731,6 +806,7 @@ def make_dual_lwr_station(
         "quaternion_r": log(coordinates.GetOutputPort("quaternion_r")),
         "relative_error": log(coupling.GetOutputPort("relative_error")),
         "p_WD": log(stack.GetOutputPort("p_WD")),
+        "frame": log(stack.GetOutputPort("R_WF")),
         "progress": log(stack.GetOutputPort("progress")),
         "nu": log(stack.GetOutputPort("nu")),
         "p_W1": log(controllers[0].GetOutputPort("p_WE")),
@@ -881,6 +957,11 @@ class DualLwrPolesScenario:
         insertion_duration_s: tau of the relative insertion policy [s].
         insertion_settle_s: simulated after it [s].
         insertion_force_limit_N: success needs the contact force below it.
+
+    The scenario file ``models/scenarios/dual_lwr_poles.yaml`` spells out
+    these defaults (:mod:`kinrefine.diagrams.scenario_files`; ``kinrefine
+    simulate --scenario dual_lwr_poles``); the validation's messages name
+    the field.
     """
 
     station: DualLwrScenario = field(default_factory=_poles_station_default)
@@ -888,10 +969,12 @@ class DualLwrPolesScenario:
     obstacle_centre: float = 0.5
     obstacle_width: float = 0.6
     held_arm: int = 1
-    passes: list = field(
-        default_factory=lambda: [[(1.0, 0.2)], [(0.0, 0.2)], [(1.0, 0.2)]]
+    passes: list[list[list[float]]] = field(
+        default_factory=lambda: [[[1.0, 0.2]], [[0.0, 0.2]], [[1.0, 0.2]]]
     )
-    quick_passes: list = field(default_factory=lambda: [[(0.85, 0.2)], [(0.15, 0.2)]])
+    quick_passes: list[list[list[float]]] = field(
+        default_factory=lambda: [[[0.85, 0.2]], [[0.15, 0.2]]]
+    )
     learning_fraction: float = 1.0
     regressor: str = "augmented"
     gamma: float = 3.0
@@ -906,10 +989,28 @@ class DualLwrPolesScenario:
     insertion_force_limit_N: float = 20.0
 
     def __post_init__(self):
+        if not isinstance(self.station, DualLwrScenario):
+            raise ValueError(f"station must be a DualLwrScenario, got {self.station!r}")
         if self.held_arm not in (1, 2):
             raise ValueError(f"held_arm must be 1 or 2, got {self.held_arm!r}")
-        if not (self.obstacle_width > 0.0 and 0.0 <= self.obstacle_centre <= 1.0):
-            raise ValueError("need obstacle_width > 0 and obstacle_centre in [0, 1]")
+        check_number("obstacle_offset_m", self.obstacle_offset_m)
+        check_number("obstacle_centre", self.obstacle_centre, low=0.0, high=1.0)
+        check_number("obstacle_width", self.obstacle_width, low=0.0, low_open=True)
+        check_passes("passes", self.passes)
+        check_passes("quick_passes", self.quick_passes)
+        check_number("learning_fraction", self.learning_fraction, low=0.0, high=1.0)
+        check_choice("regressor", self.regressor, REGRESSORS)
+        for name in (
+            "gamma",
+            "max_session_time",
+            "insertion_duration_s",
+            "insertion_force_limit_N",
+        ):
+            check_number(name, getattr(self, name), low=0.0, low_open=True)
+        check_number(
+            "insertion_depth_m", self.insertion_depth_m, low=0.0, high=SOCKET_DEPTH
+        )
+        check_number("insertion_settle_s", self.insertion_settle_s, low=0.0)
 
 
 def _bump(progress, centre, width):
@@ -1022,6 +1123,8 @@ def run_dual_lwr_poles(
     scenario: DualLwrPolesScenario | None = None,
     out_dir=None,
     quick: bool = False,
+    *,
+    progress=None,
 ) -> DualLwrPolesResult:
     """Run the session: passes of kinesthetic refinement of the absolute path.
 
@@ -1029,7 +1132,13 @@ def run_dual_lwr_poles(
         scenario: the session (defaults if None).
         out_dir: if given, :func:`write_outputs` writes there.
         quick: run ``quick_passes`` instead of ``passes`` (tests, CI).
+        progress: if given, called every 50 ms of simulated session with the
+            simulated time [s] and the estimated fraction of the session
+            done (:class:`~kinrefine.analysis.progress.LegProgress`), e.g. a
+            :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
+    from kinrefine.analysis.progress import LegProgress
+
     scenario = DualLwrPolesScenario() if scenario is None else scenario
     wall_start = time.perf_counter()
     passes = scenario.quick_passes if quick else scenario.passes
@@ -1080,9 +1189,13 @@ def run_dual_lwr_poles(
         clock["pass_wall"] = now
 
     simulate_start = time.perf_counter()
+    watch = LegProgress(progress, operator.plan, scenario.operator.turn_pause)
     run_pass_plan(
         lambda dt: simulator.AdvanceTo(root.get_time() + dt),
-        lambda: int(operator.get_leg_output_port().Eval(operator_context)[0]),
+        lambda: watch(
+            root.get_time(),
+            int(operator.get_leg_output_port().Eval(operator_context)[0]),
+        ),
         pass_of_leg,
         keep_going=lambda: root.get_time() < scenario.max_session_time,
         on_pass_end=pass_ended,
@@ -1364,6 +1477,7 @@ __all__ = [
     "DualLwrScenario",
     "DualLwrStation",
     "Push",
+    "add_dual_lwr_scene",
     "carry_demonstration",
     "fit_policies",
     "held_tool_path",

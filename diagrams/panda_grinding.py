@@ -85,16 +85,30 @@ Decisions (where the paper and the brief leave a choice):
   0.01), half the path's cruising speed: the frame holds through the
   ramps, where the path's direction is set by its small normal
   corrections rather than by its progress along the shoe.
-* **Learning fraction.** kappa = 0.25, a third of PIH's 0.8.  In contact
+* **Learning fraction.** kappa = 0.15, a fifth of PIH's 0.8.  In contact
   the learner sees the whole displacement (the shoe holds the tool; in
   free space the hand's 800 N/m against the arm's 500 N/m passes 0.6 of
   it), and the transformation system's lag adds to that: measured at the
   path's ends, kappa = 0.4 overshot the normal correction from -9 to
   +12 mm in one pass, and 0.8 diverged within the first pass (78 N).
-* **Pass plan.** Two passes, each forward to progress 0.97 and back to
-  0.03, at 0.15 progress/s (nu = 0.75): turning short of the ends keeps
-  the hand's end push (20 N along the path while it waits for a robot
-  that cannot cover the last per cent) off the learner.
+  With the pass plan below, the final replay's force over the band
+  (2.5-7.5 N) measured, for two passes / three passes: kappa 0.15
+  3.89-6.36 / 3.86-7.38 N, all in band; 0.2 3.1-7.2 N / 99.3 % in band
+  (7.5+ N at progress 0.12); 0.25 98.7 % (7.7 N at 0.12).
+* **Pass plan.** Two passes, each forward to the end (progress 1) and
+  back to the start (0) at 0.15 progress/s (nu = 0.75), the hand pressing
+  for 3 s at each end (``[to, speed, dwell]`` legs).  The press at the
+  start matters most: the start pose is the CDMP's initial condition, not
+  a forcing term, and it is taught only through the reverse CDMP's end
+  pose while the phase is stopped there (rls_learner, "End pose"; the
+  turn's resynchronisation hands it to the forward CDMP).  Turning short
+  of the ends (0.97 and 0.03, the earlier plan, to keep the hand's end
+  push off the learner; d'' of eq 24 drops that push anyway) left the
+  refined policy starting 9 mm inside the second shoe: the step from
+  there to the learned path rang through progress 0.02-0.14, and the
+  final replay peaked at 10.4 N at progress 0.12, inside the band (95.5 %
+  of the band's samples in band, position RMS 9.5 -> 4.9 -> 4.1 mm).
+  With the presses: RMS 9.5 -> 1.6 -> 0.9 mm and every sample in band.
 * **Displacement.** ``d_double_prime`` (eq 24) by default: the operator's
   push (10 N displaces E by 3.3 mm along the 3000 N/m tangent) and the
   drum's friction along the path (0.3 x the contact force) would teach d
@@ -236,13 +250,16 @@ class PandaGrindingScenario:
         shoe_yaw_deg: rotation of H about the world's z [deg].
         contact_stiffness: point-contact stiffness of the shoe [N/m] (the
             grinder's is 1e5, so the pair's is half of it at 1e5).
-        passes: each pass a list of [to, speed [progress/s]]
-            legs, from progress 0.
+        passes: each pass a list of [to, speed [progress/s]] or [to,
+            speed, dwell [s]] legs, from progress 0 (dwell: the hand
+            presses that long at ``to``).
         velocity_profile: [progress, speed] knots of the velocity pass
             [progress/s]; empty to skip it.
         learning_fraction: kappa of :func:`displacement_gain` (module
-            docstring: 0.4, half of PIH's, because in contact the learner
-            sees the whole displacement).
+            docstring: 0.15, because in contact the learner sees the whole
+            displacement).
+        regressor: the learner's regressor (``RlsParams.regressor``).
+        gamma: P = gamma I at each reset of the RLS (``RlsParams.gamma``).
         fs_min_speed: path speed at nu = 1 below which the Frenet-Serret
             frame holds [m/s] (module docstring).
         displacement: "d" (eq 21) or "d_double_prime" (eq 24).
@@ -267,14 +284,16 @@ class PandaGrindingScenario:
     contact_stiffness: float = DEFAULT_STIFFNESS
     passes: list[list[list[float]]] = field(
         default_factory=lambda: [
-            [[0.97, 0.15], [0.03, 0.15]],
-            [[0.97, 0.15], [0.03, 0.15]],
+            [[1.0, 0.15, 3.0], [0.0, 0.15, 3.0]],
+            [[1.0, 0.15, 3.0], [0.0, 0.15, 3.0]],
         ]
     )
     velocity_profile: list[list[float]] = field(
         default_factory=lambda: [[0.0, 0.15], [0.5, 0.25], [1.0, 0.15]]
     )
-    learning_fraction: float = 0.25
+    learning_fraction: float = 0.15
+    regressor: str = "filtered"
+    gamma: float = 1.0
     fs_min_speed: float = 0.03
     displacement: str = "d_double_prime"
     pressing_compensation: bool = True
@@ -330,7 +349,7 @@ class PandaGrindingScenario:
                 "band_progress must be [start, end] with 0 <= start < end <= 1, "
                 f"got {list(self.band_progress)!r}"
             )
-        check_passes("passes", self.passes)
+        check_passes("passes", self.passes, dwell=True)
         check_knots("velocity_profile", self.velocity_profile)
 
     @property
@@ -435,8 +454,9 @@ def _legs(scenario: PandaGrindingScenario, with_operator: bool):
     legs, pass_of_leg = [], []
     if with_operator:
         for index, legs_of_pass in enumerate(scenario.passes):
-            for to, speed in legs_of_pass:
-                legs.append(Leg(to=float(to), speed=float(speed)))
+            for to, speed, *dwell in legs_of_pass:
+                dwell = float(dwell[0]) if dwell else 0.0
+                legs.append(Leg(to=float(to), speed=float(speed), dwell=dwell))
                 pass_of_leg.append(index)
         if scenario.velocity_profile:
             knots = [[float(a), float(b)] for a, b in scenario.velocity_profile]
@@ -533,7 +553,9 @@ def make_grinding_station(
             dmp,
             phase_mode="wrench",
             displacement=scenario.displacement,
-            rls_params=RlsParams(K_l=tuple(K_l)),
+            rls_params=RlsParams(
+                K_l=tuple(K_l), gamma=scenario.gamma, regressor=scenario.regressor
+            ),
             phase_params=scenario.phase_controller,
             time_step=TIME_STEP,
             min_speed=scenario.fs_min_speed,
@@ -745,7 +767,10 @@ class PandaGrindingResult:
 
 
 def run_panda_grinding(
-    scenario: PandaGrindingScenario | None = None, *, first_shoe_replay: bool = True
+    scenario: PandaGrindingScenario | None = None,
+    *,
+    first_shoe_replay: bool = True,
+    progress=None,
 ) -> PandaGrindingResult:
     """Run the transfer: replays before, the passes, the velocity pass, the
     final replay on the second shoe.
@@ -754,7 +779,13 @@ def run_panda_grinding(
         scenario: the parameters (defaults if None).
         first_shoe_replay: also replay the original policy on the first shoe
             (the demonstration's own force; metrics ``first_shoe_replay``).
+        progress: if given, called every 50 ms of simulated session with
+            the simulated time [s] and the estimated fraction of the guided
+            session done (:class:`~kinrefine.analysis.progress.LegProgress`),
+            e.g. a :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
+    from kinrefine.analysis.progress import LegProgress
+
     scenario = PandaGrindingScenario() if scenario is None else scenario
     dmp = fit_policy(scenario)
     replay_logs = {}
@@ -798,9 +829,10 @@ def run_panda_grinding(
         clock["velocity_started"] = run.time
         clock["pass_wall"] = time.perf_counter()
 
+    watch = LegProgress(progress, station.operator.plan, scenario.operator.turn_pause)
     run_pass_plan(
         lambda dt: run.simulator.AdvanceTo(run.time + dt),
-        run.leg,
+        lambda: watch(run.time, run.leg()),
         station.pass_of_leg,
         keep_going=lambda: run.time < scenario.max_session_time,
         on_pass_end=pass_ended,

@@ -740,8 +740,18 @@ class PandaPihResult:
     scenario: PandaPihScenario | None = None
 
 
-def run_panda_pih(scenario: PandaPihScenario | None = None) -> PandaPihResult:
-    """Run the session: the failing attempt, refinement, velocity pass, replay."""
+def run_panda_pih(
+    scenario: PandaPihScenario | None = None, *, progress=None
+) -> PandaPihResult:
+    """Run the session: the failing attempt, refinement, velocity pass, replay.
+
+    ``progress``, if given, is called every 50 ms of simulated session with
+    the simulated time [s] and the estimated fraction of the guided session
+    done (:class:`~kinrefine.analysis.progress.LegProgress`), e.g. a
+    :class:`~kinrefine.analysis.progress.ProgressReporter`.
+    """
+    from kinrefine.analysis.progress import LegProgress
+
     scenario = PandaPihScenario() if scenario is None else scenario
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
@@ -760,6 +770,13 @@ def run_panda_pih(scenario: PandaPihScenario | None = None) -> PandaPihResult:
     stack, operator = station.stack, station.operator
     stack.SetGain(run.stack_context, station.K_l)
     operator.TakeHold(run.operator_context, run.progress())
+    watch = LegProgress(
+        progress,
+        operator.plan,
+        scenario.operator.turn_pause,
+        start=run.progress(),
+        start_time=run.time,
+    )
     session_end = attempt["end"] + scenario.max_session_time
     clock = {"pass_wall": time.perf_counter(), "velocity_started": None}
 
@@ -796,7 +813,7 @@ def run_panda_pih(scenario: PandaPihScenario | None = None) -> PandaPihResult:
     clock["stiffened"] = False
     run_pass_plan(
         advance,
-        run.leg,
+        lambda: watch(run.time, run.leg()),
         station.pass_of_leg,
         keep_going=lambda: run.time < session_end,
         on_pass_end=pass_ended,

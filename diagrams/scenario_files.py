@@ -26,9 +26,16 @@ expected there:
   (``__post_init__`` / ``validate``), which ``yaml_load_typed`` does not run
   on the values it sets, so it is run here on the loaded result.
 
+Tuples: ``yaml_load_typed`` has no tuple type, so a field annotated
+``tuple[float, ...]`` or ``tuple[float, float, float]`` (or a bare
+``tuple`` whose default is a tuple of numbers, as ``ImpedanceGains``'s) is
+read as a YAML list of numbers and handed back to the dataclass as a tuple.
+
 A new kind of scenario is one more entry in :data:`SCENARIO_KINDS`; the
 validation helpers (:func:`check_number`, :func:`check_passes`, ...) give
 its dataclass messages that start with the field's name.
+:func:`write_shipped_scenario` writes a kind's defaults as a commented
+file (how ``models/scenarios/ur10_assembly.yaml`` is made).
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ import importlib.resources
 import math
 import numbers
 import re
+import textwrap
 import types
 import typing
 from pathlib import Path
@@ -54,6 +62,8 @@ SCENARIO_KINDS = {
     "point": "kinrefine.diagrams.point_refinement:PointScenario",
     "panda-pih": "kinrefine.diagrams.panda_refinement:PandaPihScenario",
     "panda-grinding": "kinrefine.diagrams.panda_grinding:PandaGrindingScenario",
+    "ur10-assembly": "kinrefine.diagrams.ur10_assembly:Ur10AssemblyScenario",
+    "dual-lwr-poles": "kinrefine.diagrams.dual_lwr:DualLwrPolesScenario",
 }
 """Scenario kind (top-level key of a file, ``kinrefine simulate`` name) ->
 ``module:dataclass`` of its scenario, imported when a file of that kind is
@@ -182,6 +192,130 @@ def dump_scenario(scenario, path) -> Path:
     return atomic_write_text(path, header + text)
 
 
+def format_scenario(scenario, comments=None, header: str = "") -> str:
+    """``scenario`` as a commented scenario file: every field spelled out.
+
+    Args:
+        scenario: a scenario dataclass instance (a kind of
+            :data:`SCENARIO_KINDS`).
+        comments: dotted key below the kind (``"passes"``,
+            ``"operator.tolerance"``) -> the comment for that line: a string
+            (written after the value) or (above, after): ``above`` is written
+            as comment lines before the key, ``after`` (or None) after it.
+        header: comment lines before the top-level key (``# `` added to
+            each line that lacks it).
+
+    Lists are written in flow style (``[0.5, 0.0, 0.5]``), a list of lists
+    of lists (a pass plan) one entry a line; :func:`load_scenario` of the
+    text equals ``scenario`` (floats are written with ``repr``).
+    """
+    comments = {} if comments is None else comments
+    kind = scenario_kind(scenario)
+    lines = [
+        line if line.startswith("#") else f"# {line}".rstrip()
+        for line in header.splitlines()
+    ]
+    lines.append(f"{kind}:")
+    _format_fields(scenario, comments, "", 1, lines)
+    unused = set(comments) - _dotted_keys(scenario)
+    if unused:
+        raise ValueError(f"comments for keys {kind} has not: {sorted(unused)}")
+    return "\n".join(lines) + "\n"
+
+
+def write_shipped_scenario(kind: str, folder=None) -> Path:
+    """Write the defaults of scenario ``kind`` as its shipped, commented file.
+
+    The comments and the header come from
+    :mod:`kinrefine.diagrams.scenario_comments`; ``folder`` defaults to the
+    installed ``models/scenarios/``.  For a kind whose defaults still move
+    (``ur10-assembly``): after a change of the dataclass, regenerate with
+    ``python -m kinrefine.diagrams.scenario_comments ur10-assembly``.
+    """
+    from kinrefine.diagrams.scenario_comments import COMMENTS, HEADERS, file_stem
+
+    if folder is None:
+        folder = Path(str(importlib.resources.files("kinrefine.models"))) / "scenarios"
+    text = format_scenario(scenario_schema(kind)(), COMMENTS[kind], HEADERS[kind])
+    return atomic_write_text(Path(folder) / f"{file_stem(kind)}.yaml", text)
+
+
+_COMMENT_COLUMN = 33
+"""Where a top-level key's comment starts (4 more per nesting level)."""
+
+
+def _dotted_keys(value, prefix: str = "") -> set[str]:
+    keys = set()
+    for item in dataclasses.fields(value):
+        key = f"{prefix}{item.name}"
+        keys.add(key)
+        child = getattr(value, item.name)
+        if dataclasses.is_dataclass(child) and not isinstance(child, type):
+            keys |= _dotted_keys(child, f"{key}.")
+    return keys
+
+
+def _format_value(value) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, str):
+        plain = re.fullmatch(r"[A-Za-z_][\w.-]*", value)
+        special = value.lower() in ("true", "false", "null", "yes", "no", "on", "off")
+        return value if plain and not special else _quoted(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_format_value(item) for item in value) + "]"
+    raise TypeError(f"cannot write a {type(value).__name__} to a scenario file")
+
+
+def _quoted(text: str) -> str:
+    """``text`` as a double-quoted YAML scalar (JSON's escaping is YAML's)."""
+    import json
+
+    return json.dumps(text)
+
+
+def _format_fields(value, comments, prefix, depth, lines) -> None:
+    indent = "  " * depth
+    width = 78 - len(indent) - 2
+    for item in dataclasses.fields(value):
+        key = f"{prefix}{item.name}"
+        comment = comments.get(key)
+        above, after = comment if isinstance(comment, tuple) else (None, comment)
+        if above:
+            for paragraph in above.split("\n"):
+                for line in textwrap.wrap(paragraph, width) or [""]:
+                    lines.append(f"{indent}# {line}".rstrip())
+        child = getattr(value, item.name)
+        nested = dataclasses.is_dataclass(child) and not isinstance(child, type)
+        plan = (
+            isinstance(child, list | tuple)
+            and len(child) > 0
+            and all(
+                isinstance(entry, list | tuple)
+                and all(isinstance(leg, list | tuple) for leg in entry)
+                for entry in child
+            )
+        )
+        if nested or plan:
+            text = f"{indent}{item.name}:"
+        else:
+            text = f"{indent}{item.name}: {_format_value(child)}"
+        if after:
+            column = _COMMENT_COLUMN + 4 * (depth - 1)
+            text = f"{text.ljust(column - 1)} # {after}"
+        lines.append(text)
+        if nested:
+            _format_fields(child, comments, f"{key}.", depth + 1, lines)
+        elif plan:
+            lines.extend(f"{indent}- {_format_value(entry)}" for entry in child)
+
+
 # ------------------------------------------------- validation of dataclasses
 def check_number(name: str, value, *, low=None, high=None, low_open=False) -> float:
     """``value`` as a float; ValueError naming ``name`` unless it is a finite
@@ -221,20 +355,39 @@ def check_choice(name: str, value, choices) -> str:
     return value
 
 
-def check_passes(name: str, passes) -> None:
+def check_passes(name: str, passes, *, dwell: bool = False) -> None:
     """A pass plan: each pass a list of legs [to, speed], to in [0, 1], speed
-    > 0 [progress/s]; the message names the leg (``passes[0][1]``)."""
+    > 0 [progress/s]; with ``dwell`` a leg may be [to, speed, dwell], dwell
+    >= 0 [s].  The message names the leg (``passes[0][1]``)."""
+    shape = "[to, speed] or [to, speed, dwell]" if dwell else "[to, speed]"
+    sizes = (2, 3) if dwell else (2,)
     for i, legs in enumerate(passes):
         for j, leg in enumerate(legs):
             key = f"{name}[{i}][{j}]"
-            if len(leg) != 2:
-                raise ValueError(f"{key} must be [to, speed], got {list(leg)!r}")
-            to, speed = (check_number(key, value) for value in leg)
-            if not 0.0 <= to <= 1.0 or speed <= 0.0:
+            if len(leg) not in sizes:
+                raise ValueError(f"{key} must be {shape}, got {list(leg)!r}")
+            to, speed, *rest = (check_number(key, value) for value in leg)
+            if not 0.0 <= to <= 1.0 or speed <= 0.0 or any(v < 0.0 for v in rest):
+                condition = "to in [0, 1] and speed > 0"
+                if dwell:
+                    condition += " (dwell >= 0)"
                 raise ValueError(
-                    f"{key} must be [to, speed] with to in [0, 1] and speed > 0, "
-                    f"got {list(leg)!r}"
+                    f"{key} must be {shape} with {condition}, got {list(leg)!r}"
                 )
+
+
+def check_vector(
+    name: str, value, *, size: int = 3, low=None, low_open=False, what="[x, y, z] [m]"
+) -> tuple[float, ...]:
+    """``value`` as a tuple of ``size`` floats; ValueError naming ``name``
+    unless it is that many finite numbers (each in the range of
+    :func:`check_number`).  ``what`` describes the entries in the message."""
+    if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != size:
+        raise ValueError(f"{name} must be {what}, {size} numbers, got {value!r}")
+    return tuple(
+        check_number(f"{name}[{index}]", entry, low=low, low_open=low_open)
+        for index, entry in enumerate(value)
+    )
 
 
 def check_knots(name: str, knots) -> None:
@@ -273,7 +426,7 @@ def _mirror(schema: type) -> type:
     """
     if schema in _MIRRORS:
         return _MIRRORS[schema]
-    hints = typing.get_type_hints(schema)
+    hints = _field_types(schema)
     default = schema()
     specification = [
         (
@@ -293,6 +446,36 @@ def _mirror(schema: type) -> type:
     return mirror
 
 
+def _field_types(schema: type) -> dict:
+    """The resolved annotation of each field of ``schema``; a bare ``tuple``
+    whose default is a tuple of numbers reads as ``tuple[float, ...]``."""
+    hints = typing.get_type_hints(schema)
+    default = None
+    for item in dataclasses.fields(schema):
+        if hints[item.name] is tuple:
+            default = schema() if default is None else default
+            value = getattr(default, item.name)
+            numbers_only = isinstance(value, tuple) and all(
+                isinstance(entry, numbers.Real) and not isinstance(entry, bool)
+                for entry in value
+            )
+            if numbers_only:
+                hints[item.name] = tuple[float, ...]
+    return hints
+
+
+def _tuple_item(annotation):
+    """X of ``tuple[X, ...]`` or of ``tuple[X, X, X]``, else None."""
+    if typing.get_origin(annotation) is not tuple:
+        return None
+    arguments = typing.get_args(annotation)
+    if len(arguments) == 2 and arguments[1] is Ellipsis:
+        return arguments[0]
+    if arguments and all(argument == arguments[0] for argument in arguments):
+        return arguments[0]
+    return None
+
+
 def _mirror_annotation(annotation):
     if dataclasses.is_dataclass(annotation):
         return _mirror(annotation)
@@ -301,6 +484,9 @@ def _mirror_annotation(annotation):
         return _mirror_annotation(optional) | None
     if typing.get_origin(annotation) is list:
         (item,) = typing.get_args(annotation)
+        return list[_mirror_annotation(item)]
+    item = _tuple_item(annotation)
+    if item is not None:
         return list[_mirror_annotation(item)]
     return annotation
 
@@ -429,9 +615,15 @@ def _from_mirror(value, schema, key: str, path: Path):
             _from_mirror(item, item_schema, f"{key}[{i}]", path)
             for i, item in enumerate(value)
         ]
+    item_schema = _tuple_item(schema)
+    if item_schema is not None:
+        return tuple(
+            _from_mirror(item, item_schema, f"{key}[{i}]", path)
+            for i, item in enumerate(value)
+        )
     if not dataclasses.is_dataclass(schema):
         return value
-    hints = typing.get_type_hints(schema)
+    hints = _field_types(schema)
     names = [item.name for item in dataclasses.fields(schema)]
     arguments = {
         name: _from_mirror(getattr(value, name), hints[name], f"{key}.{name}", path)
@@ -455,10 +647,13 @@ __all__ = [
     "check_knots",
     "check_number",
     "check_passes",
+    "check_vector",
     "dump_scenario",
+    "format_scenario",
     "load_scenario",
     "resolve_scenario_path",
     "scenario_kind",
     "scenario_schema",
     "shipped_scenarios",
+    "write_shipped_scenario",
 ]

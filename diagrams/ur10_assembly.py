@@ -3,11 +3,13 @@
 STATUS: work in progress; the success metric is NOT met on defaults.
 The station, the failing attempt, the guided passes, the replay,
 metrics.json (with the success metric, ``final_replay.success``) and the
-plots run end to end, chatter-free (reversal threshold 0.5), at a
-realtime factor of ~1; the guided passes bring the path to 1.0 mm of the
-bore's axis at the entry, not yet within the 0.3 mm clearance, and the
-bore below the entry is untaught, so the replay still lands on the rim
-(see "Findings").
+plots run end to end without chatter.  Since the part really collides
+with the housing (before, the peg's box did; "Findings", first item) the
+chamfer catches the part: the guided passes bring the path to 0.2-0.3 mm
+of the bore's axis at the entry (inside the 0.3 mm clearance) and the
+replay enters the bore, 3-12 mm deep, but the bore below the entry is
+still 1-3.5 mm off, so the replay jams there and trips the 30 N guard
+(31.9-33.6 N; see "Findings").
 
 The station (:func:`make_ur10_station`): a MultibodyPlant (1 ms) and
 SceneGraph with the UR10 (:func:`~kinrefine.models.ur10.add_ur10`) under
@@ -55,9 +57,13 @@ Decisions:
   ``button_release_progress`` (0.87, 4 mm above the entry) the free-space
   K_l, kappa ``free_space_learning_fraction`` = 0.5 against the hand's
   800 N/m, times min(|nu|, 1); beyond it the contact K_l, kappa
-  ``learning_fraction`` = 0.3 against the contact's effective stiffness
+  ``learning_fraction`` = 1.0 against the contact's effective stiffness
   (:func:`effective_contact_stiffness`, 3.8e4 N/m, the wall in series
-  with the arm: K_l 48 times lower than in free space).  Why |nu|: the
+  with the arm: K_l 24 times lower than in free space).  1.0 rather than
+  the earlier 0.3: the chamfer's lateral push is learned only while the
+  phase moves onto it, a few hundred ticks per approach, and at 0.3 the
+  entry error fell by ~0.87 per approach (below); measured at 1.0, 4
+  approaches take it 2.02 -> 0.18-0.34 mm, the contact stable.  Why |nu|: the
   stability analysis (:mod:`~kinrefine.systems.gain_scheduler`, closed
   form (d)) puts the critical K_l nearly proportional to |nu|; at turns nu
   passes through 0 while the RLS gain is high (P is reset at every sign
@@ -72,23 +78,34 @@ Decisions:
   needs a net push of 17.7 N against the running direction.  The contact's
   upward push must then exceed the operator's push by that much to turn
   the CDMP, which it does not on the rim: no chatter, no resynchronisation
-  (measured: 28.4 N steady for 40 s on the rim, 0 reversals; with 0.2, 75
-  reversals a second).  The price: the operator reverses only with a lead
-  above ~0.09 (push_gain 200 N per unit progress), so every turn of the
-  plan is at least 0.1 in progress away from where the robot is.
+  (measured before the fix of "Findings": 28.4 N steady for 40 s on the
+  rim, 0 reversals; with 0.2, 75 reversals a second).  The price: the
+  operator reverses only with a lead above ~0.09 (push_gain 200 N per
+  unit progress), so every turn of the plan is at least 0.1 in progress
+  away from where the robot is; and on the chamfer the push and the
+  contact balance anywhere in that 17.7 N band with nu = 0.
 * **The pass plan** (``passes``; (to, speed) or (to, speed, dwell)):
   two passes over the hover and the descent above the housing, back to
   0.7 and down to 0.875 (2 mm above the entry), the last leg slow (0.04
   /s) so the robot arrives without overshooting into the rim; then the
   entry pass: an operator who feels the rim does not keep pushing down
   (a push at rest teaches nothing, see "Findings") but backs off and comes
-  again: four times down to 0.9 (onto the rim, pressing until the hand's
-  patience of 2 s ends) and back up to 0.78, each approach learning the
-  lateral offset above the entry from the hand and, on the chamfer, from
+  again: four times down toward 0.95 (onto the chamfer, pressing with
+  the hand's lead, ~14 N, until the hand's patience of 2 s ends) and back
+  up to 0.78, then once toward 0.98 (~20 N) and back to 0.8, each
+  approach learning the lateral offset above the entry from the hand and,
+  on the chamfer, from
   the contact.  The lateral transfer (progress 0.3-0.7) is left out:
   turning at 0.6 made its error grow (3.2 -> 4.2 mm over two passes at
   kappa 0.2), part of the offset there lying along the path, where d' of
   eq (22) sees nothing.
+* **Orientation in contact** (``contact_learns_orientation``, on): the
+  moment of d' in contact is mostly the lateral wall force times its
+  lever, which the force channel learns too; learned as a rotation it
+  tilts the part (0.011 rad after the default entry pass; 0.047 rad, 2.7
+  degrees, after a push 12 mm into the bore, which jams a 40 mm part in a
+  0.3 mm clearance).  Off, the default plan's replay went less deep (3.2
+  against 11.5 mm, one run each; see "Findings"), so it stays on.
 * **Contact force** in the metrics: the plant's point-contact forces on
   the tool body (:class:`~kinrefine.systems.tcp_signals.ContactForceOnBody`).
 * **Stability criterion** (:func:`contact_oscillation`): the RMS of the
@@ -98,11 +115,28 @@ Decisions:
 Findings (measured on the 2-core machine, shared; the harness of the
 runs was the session loop of :func:`run_ur10_assembly`):
 
+* **The part did not touch the housing before** (fixed): the peg's
+  collision ids were read with GetCollisionGeometriesForBody *before* the
+  part was registered on the same body, and those ids refer into the
+  plant's vector, which the registration reallocated; the list then read
+  the part's id, so the filter excluded the part from the housing and the
+  peg's 30 mm box (corners at 21.2 mm, outside the 20.3 mm bore) sat on
+  the rim (probe: at 0.46 mm off the axis the box touched four wall tops
+  at 0.13 mm below the entry, where the chamfered part touches nothing).
+  :func:`peg_geometries` now reads the ids after the part and copies them
+  into the GeometrySet at once; a test checks the filter.  Every finding
+  below marked "(before the fix)" was measured with the box on the rim:
+  the chamfer never acted, and what looked like "stuck on the chamfer"
+  was the box.  Re-measured with the fix, the old defaults (four
+  approaches to 0.9, kappa 0.3 in contact): entry error 0.98 mm as
+  before, entry pass 5.8 N peak (the part rests 0.5-1.2 mm into the
+  chamfer at the hand's ~4 N push), replay 1.1 mm into the entry, trips at
+  82.8 N.
 * Realtime factor 0.4-1.1 (0.5-0.9 typical; lower while other jobs run):
   C++ plant, IK QP and inverse dynamics ~0.5 ms per step, the Python
   systems the rest.  No resynchronisation storms on defaults.
 * The attempt trips the 30 N guard at progress 0.877, 0.9 mm above the
-  entry (the rim), with a 123-135 N impact peak: the stiff arm's 10 ms
+  entry (the rim), with a 122-135 N impact peak: the stiff arm's 10 ms
   lag at ~0.1 m/s against 3.8e4 N/m.  The contact's upward push then
   drives nu negative (eq 18 reads the contact wrench) and the policy backs
   off to zero force.
@@ -120,7 +154,8 @@ runs was the session loop of :func:`run_ur10_assembly`):
   cannot guide below the entry before the part is in the bore, so at the
   entry (0.88) the error stays ~2 mm and it grows to 3.5 mm at the
   insertion depth, which only contact can teach.
-* In contact the stiff robot cannot learn with the phase at rest.  On the
+* In contact the stiff robot cannot learn with the phase at rest (before
+  the fix; still so after it, on the chamfer's edge).  On the
   chamfer or the rim the operator's push and the contact's balance; with
   the reversal hysteresis nu is held at exactly 0, the learner is gated
   (rls_learner: learning needs nu != 0) and, more fundamentally, the
@@ -128,36 +163,56 @@ runs was the session loop of :func:`run_ur10_assembly`):
   forcing would not reach the pose anyway.  Measured: 28.4 N for 40 s,
   the lateral contact force never learned away.  Only phase motion
   (approach, back off, approach: deliberate turns) teaches in contact.
-* Defaults (``kinrefine simulate ur10-assembly``): lateral error at progress
-  0.8 / 0.85 / 0.87 / 0.88 (entry) / 0.9 / 0.95 [mm] after pass 2:
-  0.12 / 1.01 / 1.69 / 2.03 / 2.61 / 3.46; after the entry pass (four
-  approaches): 0.13 / 0.37 / 0.72 / 0.98 / 1.71 / 3.48.  Position RMS
-  2.58 -> 1.99 -> 1.95 -> 1.90 mm.  Entry pass: peak contact 14.3 N, stable
-  (fast-part RMS 1.6 N max, growth 0.02 over 105 windows), 9 reversals
-  in 46.6 s (the operator's turns).  Replay: trips on the rim (99.6 N
-  impact peak, the guard at 30 N; 0.9 mm above the entry): the entry is
-  still 1 mm off and the bore below it (0.9-1.0) is untaught, 1.7-3.6 mm
-  off, more than the 0.3 mm clearance plus the 0.8 mm a 30 N wall force
-  deflects.  Session 79 s simulated in 81 s (realtime factor 0.98).
-* Nine approaches instead of four (the same entry pass, ``passes[2]`` =
-  [(0.7, 0.15), (0.85, 0.1)] + [(0.9, 0.03), (0.78, 0.1)] * 9): entry
-  error 0.53 mm (0.85: 0.11, 0.87: 0.29, 0.9: 1.45 mm), still falling
-  about geometrically; 16.5 N peak, stable (228 windows), 19 reversals in
-  97.6 s; 130 s simulated in 119 s.  The replay still trips on the rim
-  (133 N peak).
-* Not yet found: a plan into the bore.  Passes pressing deeper (to 0.92,
-  0.95, 1.0 with wiggles) ran for over 600 s of wall time without
-  finishing (killed; no numbers): presumably chatter again once the part
-  is partly in.  Next: more entry approaches until the error at 0.88 is
-  below the 0.3 mm clearance, then slow legs into the bore with the
-  contact gain (walls), watching the reversals.
-* With k1 = 0.1 /N (turns of 0.04 possible at reversal 0.5) the operator
-  can wiggle at the entry (to 0.9, back to 0.86, three times): the first
-  approaches press 38 N on the chamfer with 6-9 reversals each, the later
-  ones chatter again (40 reversals a second, 70-110 N) as the learned
+* Defaults (``kinrefine simulate ur10-assembly``; kappa 1.0 in contact,
+  four approaches toward 0.95 and one toward 0.98): lateral error at
+  progress 0.8 / 0.85 / 0.87 / 0.88 (entry) / 0.9 / 0.95 / 1.0 [mm] after
+  pass 2: 0.13 / 1.02 / 1.69 / 2.02 / 2.60 / 3.46 / 3.60; after the entry
+  pass: 0.05 / 0.04 / 0.04 / 0.18 / 0.88 / 3.34 / 3.55.  Position RMS 2.58
+  -> 1.99 -> 1.95 -> 1.86 mm.  Entry pass: peak contact 29.2 N, 11
+  reversals in 72 s (the operator's turns), fast-part RMS 0.41 N max over
+  260 windows, but growth 6.65 (last window over first: both at noise
+  level, the first 0.06 N), so :func:`contact_oscillation` calls the
+  session's contact not stable although nothing chatters.  Replay: the
+  chamfer catches the part, it enters 11.5 mm and jams on the bore's
+  untaught part (0.9: 0.88 mm, 0.95: 3.3 mm off; 0.3 mm clearance plus
+  the ~0.8 mm a 30 N wall force deflects): the guard trips at 33.6 N.
+  The same plan with contact_learns_orientation off: entry 0.34 mm, 0.9:
+  1.08 mm, replay 3.2 mm deep, trips at 31.9 N.  105 s simulated in
+  165-205 s (realtime factor 0.5-0.65 while two other sessions ran).
+* What blocks the bore.  (1) On the chamfer's lower edge the hand's push
+  and the contact balance within the reversal hysteresis, nu = 0 and
+  nothing is learned: with legs toward 0.98 or 1.0 the part stays at
+  progress 0.882-0.883, 1.6-2.3 mm into the entry, 0.5-0.9 mm off the
+  axis (the robot's slow-phase pose, not the nu = 1 rollout's 0.2-0.3
+  mm), at 20-37 N, for as long as the leg lasts (100 s: no change).
+  (2) When the part does go in (push_gain 300 N, legs toward 0.98: 12.6
+  and 15.5 mm deep at progress 0.90, 60-64 N of wall force) the walls
+  teach the bore (0.9: 0.39 and 0.84 mm after), but the filtered
+  regressor credits the wall force to the kernels that set the pose
+  there, up to ~0.08 earlier, i.e. the entry's: the entry error rose
+  0.2-0.4 -> 0.85-1.21 mm and the replay landed on the rim (depth 0,
+  119-127 N).  Teaching 0.9-1.0 needs the phase to run through the bore
+  with nu > 0 without re-teaching the entry; not found.
+* Not tried after the fix: a minimum interval between reversals and k1
+  scheduled lower in contact.  Both act on chatter of the tangential loop,
+  and with the fix no plan above chattered (0-1 reversals per 1.5 s, the
+  operator's turns; fast-part RMS <= 1.8 N); k1 does not change the force
+  balance of (1).
+* Nine approaches to 0.9 instead of four (before the fix): entry error
+  0.53 mm (0.85: 0.11, 0.87: 0.29, 0.9: 1.45 mm), still falling about
+  geometrically; 16.5 N peak, stable (228 windows), 19 reversals in 97.6
+  s; 130 s simulated in 119 s.  The replay tripped on the rim (133 N).
+* Passes pressing deeper (before the fix: to 0.92, 0.95, 1.0 with
+  wiggles) ran for over 600 s of wall time without finishing; with nine
+  approaches and legs to 0.95 and 1.0 the box sat on the rim at 27 N for
+  70 s (nu = 0, no reversal).
+* With k1 = 0.1 /N (before the fix; turns of 0.04 possible at reversal
+  0.5) the operator can wiggle at the entry (to 0.9, back to 0.86, three
+  times): the first approaches press 38 N with 6-9 reversals each, the
+  later ones chatter (40 reversals a second, 70-110 N) as the learned
   forcing winds up: the tangential loop (stiff contact, k1 x k_eff x path
-  speed ~ 370 /s against the arm's 10 ms lag) is the limit, as the
-  paper's "similar issue ... in the tangential direction" says.
+  speed ~ 370 /s against the arm's 10 ms lag), as the paper's "similar
+  issue ... in the tangential direction" says.  Not re-measured.
 """
 
 from __future__ import annotations
@@ -186,6 +241,12 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from kinrefine.diagrams.pass_plan import run_pass_plan
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
+from kinrefine.diagrams.scenario_files import (
+    check_integer,
+    check_number,
+    check_passes,
+    check_vector,
+)
 from kinrefine.diagrams.station_run import (
     StationRun,
     run_autonomously,
@@ -263,6 +324,9 @@ class Ur10AssemblyScenario:
             K_l applies.
         free_gain_follows_nu, contact_gain_follows_nu: scale that K_l by
             min(|nu|, 1) (:func:`scheduled_gain`).
+        contact_learns_orientation: whether the contact K_l learns from
+            the moment of d' (False: its rotational part is 0; module
+            docstring, "Orientation in contact").
         gain_period_s: how often the session loop sets K_l [s].
         operator, phase_controller: the hand and eq (18)'s gains.
         max_session_time: simulated limit of the guided session [s].
@@ -270,8 +334,8 @@ class Ur10AssemblyScenario:
 
     num_kernels: int = 30
     demonstration_duration_s: float = 5.0
-    entry_position_m: tuple = (0.70, 0.16, 0.30)
-    housing_offset_m: tuple = (0.003, -0.002, 0.0)
+    entry_position_m: tuple[float, float, float] = (0.70, 0.16, 0.30)
+    housing_offset_m: tuple[float, float, float] = (0.003, -0.002, 0.0)
     housing_tilt_deg: float = 0.0
     insertion_depth_m: float = 0.030
     bore_depth_m: float = 0.050
@@ -283,18 +347,21 @@ class Ur10AssemblyScenario:
     depth_tolerance_m: float = 1e-3
     blend_start: float = 0.3
     blend_end: float = 0.7
-    passes: list = field(
+    passes: list[list[list[float]]] = field(
         default_factory=lambda: [
             [(0.7, 0.15), (0.8, 0.1), (0.875, 0.04)],
             [(0.7, 0.15), (0.8, 0.1), (0.875, 0.04)],
-            [(0.7, 0.15), (0.85, 0.1)] + [(0.9, 0.03), (0.78, 0.1)] * 4,
+            [(0.7, 0.15), (0.85, 0.1)]
+            + [(0.95, 0.03), (0.78, 0.1)] * 4
+            + [(0.98, 0.02), (0.8, 0.1)],
         ]
     )
-    learning_fraction: float = 0.3
+    learning_fraction: float = 1.0
     free_space_learning_fraction: float = 0.5
     button_release_progress: float = 0.87
     free_gain_follows_nu: bool = True
     contact_gain_follows_nu: bool = False
+    contact_learns_orientation: bool = True
     gain_period_s: float = 0.01
     operator: OperatorParams = field(
         default_factory=lambda: OperatorParams(tolerance=0.003, patience=2.0)
@@ -304,9 +371,34 @@ class Ur10AssemblyScenario:
             k1=0.03, k2=0.2, reversal_threshold=0.5
         )
     )
-    max_session_time: float = 90.0
+    max_session_time: float = 130.0
 
     def __post_init__(self):
+        # Scenario files (kinrefine.diagrams.scenario_files): legs as lists,
+        # so that a file's plan equals the default; messages name the field.
+        self.passes = [[[float(v) for v in leg] for leg in p] for p in self.passes]
+        check_passes("passes", self.passes, dwell=True)
+        check_integer("num_kernels", self.num_kernels, low=2)
+        for name in ("entry_position_m", "housing_offset_m"):
+            setattr(self, name, check_vector(name, getattr(self, name)))
+        check_number("housing_tilt_deg", self.housing_tilt_deg)
+        for name in (
+            "demonstration_duration_s",
+            "clearance_m",
+            "part_length_m",
+            "contact_stiffness",
+            "force_limit_N",
+            "depth_tolerance_m",
+            "gain_period_s",
+            "max_session_time",
+        ):
+            check_number(name, getattr(self, name), low=0.0, low_open=True)
+        check_number("part_chamfer_m", self.part_chamfer_m, low=0.0)
+        for name in ("learning_fraction", "free_space_learning_fraction"):
+            check_number(name, getattr(self, name), low=0.0, high=1.0)
+        check_number(
+            "button_release_progress", self.button_release_progress, low=0.0, high=1.0
+        )
         if not self.bore_depth_m > self.insertion_depth_m > 0.0:
             raise ValueError(
                 "need bore_depth_m > insertion_depth_m > 0, got "
@@ -468,10 +560,10 @@ def part_obj(radius: float, length: float, chamfer: float, sides: int = PART_SID
 def add_actuator_part(plant, tool, scenario: Ur10AssemblyScenario):
     """The actuator tube as the tool's working end (module docstring).
 
-    Returns (the part's collision geometry id, the peg's collision
-    geometries, to be excluded from the housing).
+    Returns the part's collision geometry id; the peg's own collision
+    geometry stays on the body (:func:`peg_geometries` names it, to be
+    excluded from the housing).
     """
-    peg_geometries = plant.GetCollisionGeometriesForBody(tool.body)
     length = scenario.part_length_m
     X_SC = RigidTransform([0.0, 0.0, tool.length - 0.5 * length])
     if scenario.part_chamfer_m > 0.0:
@@ -489,7 +581,21 @@ def add_actuator_part(plant, tool, scenario: Ur10AssemblyScenario):
         "actuator_part_collision",
         contact_properties(stiffness=scenario.contact_stiffness),
     )
-    return part, peg_geometries
+    return part
+
+
+def peg_geometries(plant, tool, part) -> GeometrySet:
+    """The tool body's collision geometries other than the part, as a set.
+
+    Read from the plant and copied into the GeometrySet at once: the ids
+    GetCollisionGeometriesForBody returns refer into the plant's own
+    vector, and a geometry registered on the body later reallocates it
+    (a list taken before the part was registered read the *part's* id
+    afterwards, so the housing was filtered against the part and collided
+    with the peg's box).
+    """
+    ids = plant.GetCollisionGeometriesForBody(tool.body)
+    return GeometrySet([i for i in ids if i != part])
 
 
 def make_ur10_station(
@@ -515,7 +621,7 @@ def make_ur10_station(
     tool = add_tool(
         plant, robot, "peg", point_contact_stiffness=scenario.contact_stiffness
     )
-    part, peg_geometries = add_actuator_part(plant, tool, scenario)
+    part = add_actuator_part(plant, tool, scenario)
     X_WH = housing_pose(scenario)
     housing = add_actuator_housing(
         plant,
@@ -527,7 +633,7 @@ def make_ur10_station(
     plant.Finalize()
     scene_graph.collision_filter_manager().Apply(
         CollisionFilterDeclaration().ExcludeBetween(
-            GeometrySet(peg_geometries),
+            peg_geometries(plant, tool, part),
             GeometrySet(list(housing.collision_geometry_ids)),
         )
     )
@@ -610,6 +716,9 @@ def make_ur10_station(
         "progress": log(stack.GetOutputPort("progress")),
         "cdmp": log(stack.GetOutputPort("cdmp_state")),
         "leg": log(operator.GetOutputPort("leg")),
+        # For the Meshcat replay (kinrefine.analysis.replay).
+        "q": log(plant.get_state_output_port(robot.model_instance)),
+        "frame": log(stack.GetOutputPort("R_WF")),
     }
     diagram = builder.Build()
     return Ur10Station(
@@ -712,6 +821,7 @@ class Ur10AssemblyResult:
     logs: dict
     replay_logs: dict
     snapshots: list
+    scenario: Ur10AssemblyScenario | None = None
 
 
 def _window(times, start, end):
@@ -731,14 +841,21 @@ def _depth(station: Ur10Station, logs, when: float) -> float:
 
 
 def run_ur10_assembly(
-    scenario: Ur10AssemblyScenario | None = None,
+    scenario: Ur10AssemblyScenario | None = None, *, progress=None
 ) -> Ur10AssemblyResult:
     """The session: the failing attempt, the guided passes, the replay.
 
     The learner's gain follows the operator's button (module docstring):
     ``free_space_learning_fraction`` while the robot's progress is below
     ``button_release_progress``, ``learning_fraction`` beyond it.
+
+    ``progress``, if given, is called every 50 ms of simulated session with
+    the simulated time [s] and the estimated fraction of the guided session
+    done (:class:`~kinrefine.analysis.progress.LegProgress`), e.g. a
+    :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
+    from kinrefine.analysis.progress import LegProgress
+
     scenario = Ur10AssemblyScenario() if scenario is None else scenario
     demo = assembly_demonstration(scenario)
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
@@ -754,8 +871,17 @@ def run_ur10_assembly(
     K_contact = learning_gain(
         dmp, scenario, reference_stiffness=effective_contact_stiffness(station)
     )
+    if not scenario.contact_learns_orientation:
+        K_contact[3:] = 0.0
     nu_port = station.stack.GetOutputPort("nu")
     station.operator.TakeHold(run.operator_context, run.progress())
+    watch = LegProgress(
+        progress,
+        station.operator.plan,
+        scenario.operator.turn_pause,
+        start=run.progress(),
+        start_time=run.time,
+    )
     session_end = attempt["end"] + scenario.max_session_time
     clock = {"pass_wall": time.perf_counter()}
 
@@ -786,7 +912,7 @@ def run_ur10_assembly(
 
     run_pass_plan(
         advance,
-        run.leg,
+        lambda: watch(run.time, run.leg()),
         station.pass_of_leg,
         keep_going=lambda: run.time < session_end,
         on_pass_end=pass_ended,
@@ -851,6 +977,7 @@ def run_ur10_assembly(
         logs=logs,
         replay_logs=replay_logs,
         snapshots=snapshots,
+        scenario=scenario,
     )
 
 

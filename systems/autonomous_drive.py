@@ -45,7 +45,10 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from kinrefine.systems.phase_controller import PhaseControllerParams
+from kinrefine.systems.station_backend import kernels, resolve_backend
 from kinrefine.systems.validation import finite, positive_finite
+
+station_kernels = kernels()
 
 
 def virtual_push(nu_cmd: float, t_p, params: PhaseControllerParams) -> np.ndarray:
@@ -82,6 +85,9 @@ class AutonomousDrive(LeafSystem):
         time_step: period of the guard's check [s].
         nu_cmd: initial commanded scaling (a numeric parameter,
             :meth:`SetSpeed`).
+        backend: "numba" (:func:`station_kernels.drive_wrench`) or
+            "python" (the reference) for ``F_T``; None takes
+            :func:`~kinrefine.systems.station_backend.default_backend`.
     """
 
     def __init__(
@@ -91,8 +97,10 @@ class AutonomousDrive(LeafSystem):
         force_limit: float,
         time_step: float,
         nu_cmd: float = 0.0,
+        backend: str | None = None,
     ):
         super().__init__()
+        self._backend = resolve_backend(backend)
         if not isinstance(phase_params, PhaseControllerParams):
             raise ValueError(
                 "phase_params must be a PhaseControllerParams, got "
@@ -114,7 +122,13 @@ class AutonomousDrive(LeafSystem):
             offset_sec=0.0,
             update=self._update,
         )
-        self.DeclareVectorOutputPort("F_T", 6, self._calc_F_T)
+        if self._backend == "numba":
+            station_kernels.warm_up()
+        self.DeclareVectorOutputPort(
+            "F_T",
+            6,
+            self._calc_F_T if self._backend == "python" else self._calc_F_T_compiled,
+        )
         self.DeclareVectorOutputPort(
             "tripped",
             1,
@@ -123,6 +137,11 @@ class AutonomousDrive(LeafSystem):
             ),
             prerequisites_of_calc={self.xd_ticket()},
         )
+
+    @property
+    def backend(self) -> str:
+        """What computes ``F_T``: "numba" or "python"."""
+        return self._backend
 
     @property
     def force_limit(self) -> float:
@@ -172,12 +191,30 @@ class AutonomousDrive(LeafSystem):
             wrench[3:] += R_WT.T @ push_W
         output.SetFromVector(wrench)
 
+    def _calc_F_T_compiled(self, context, output):
+        nu_cmd = self._speed(context)
+        q_WT = t_p = _UNUSED
+        if nu_cmd != 0.0:
+            q_WT, t_p = self._q.Eval(context), self._t_p.Eval(context)
+        station_kernels.drive_wrench(
+            self._wrench.Eval(context),
+            nu_cmd,
+            q_WT,
+            t_p,
+            self._params.k1,
+            self._params.force_deadband,
+            output.get_mutable_value(),
+        )
+
     def _update(self, context, discrete_state):
         if self._speed(context) == 0.0:
             return
-        force = self._F_S.Eval(context)[3:]
-        if float(np.sqrt(force @ force)) > self._limit:
+        fx, fy, fz = self._F_S.Eval(context)[3:].tolist()
+        if math.sqrt(fx * fx + fy * fy + fz * fz) > self._limit:
             discrete_state.get_mutable_vector(self._tripped).SetAtIndex(0, 1.0)
+
+
+_UNUSED = np.array((1.0, 0.0, 0.0, 0.0))
 
 
 __all__ = ["AutonomousDrive", "virtual_push"]

@@ -81,7 +81,11 @@ per change of any input.  All six outputs read these two entries.  Floats
 take :func:`impedance_torque_float` (a Cholesky solve with M and one 6 x 6
 symmetric eigensolve; no inverse, no matrix square root); AutoDiffXd takes
 :func:`impedance_torque`, eq (29) term by term.  The two agree to
-round-off.
+round-off.  With ``backend="numba"`` (the default when numba imports) the
+float path's arithmetic after the plant calls, the input checks and the
+saturation run compiled (:func:`~kinrefine.systems.station_kernels.task_inertia`,
+:func:`~kinrefine.systems.station_kernels.impedance_law`), equal to the
+Python float path to round-off; the AutoDiffXd path is unchanged.
 """
 
 from __future__ import annotations
@@ -105,7 +109,10 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from scipy.linalg.lapack import dposv, dsyev
 
 from kinrefine.systems.free_body_impedance import ImpedanceGains
+from kinrefine.systems.station_backend import kernels, resolve_backend
 from kinrefine.systems.validation import positive_finite
+
+station_kernels = kernels()
 
 DEFAULT_NULL_SPACE_DAMPING = 10.0
 """K_n [1/s]: null-space velocity decays with a 0.1 s time constant."""
@@ -425,6 +432,7 @@ def FsImpedanceController_(T):
             gains: ImpedanceGains = PANDA_GAINS,
             *,
             null_space_damping: float = DEFAULT_NULL_SPACE_DAMPING,
+            backend: str | None = None,
             converter=None,
         ):
             """
@@ -436,12 +444,21 @@ def FsImpedanceController_(T):
                     moved by the arm's joints.
                 gains: K' along t, n, b [N/m, N m/rad].
                 null_space_damping: K_n [1/s], > 0.
+                backend: what computes the float path: "numba" (the
+                    kernels of :mod:`kinrefine.systems.station_kernels`)
+                    or "python" (:func:`impedance_torque_float` and numpy,
+                    the reference); None takes
+                    :func:`~kinrefine.systems.station_backend.default_backend`
+                    ("python" without numba).  AutoDiffXd always runs the
+                    reference :func:`impedance_torque`.
 
             Raises:
                 ValueError: naming the argument that is not as described.
             """
             LeafSystem_[T].__init__(self, converter=converter)
             _check_arguments(plant, model_instance, frame_E, gains)
+            self._backend = resolve_backend(backend)
+            self._compiled = T is float and self._backend == "numba"
             self._null_space_damping = positive_finite(
                 "null_space_damping [1/s]", null_space_damping
             )
@@ -460,6 +477,9 @@ def FsImpedanceController_(T):
             self._in_W = (world, world)
             self._wrt = JacobianWrtVariable.kV
             self._setup_indices()
+            self._no_wrench = np.zeros(6)
+            if self._compiled:
+                station_kernels.warm_up()
 
             nx = self._nq + self._nv
             self._state_port = self.DeclareVectorInputPort("estimated_state", nx)
@@ -524,6 +544,7 @@ def FsImpedanceController_(T):
                 other._frame_E,
                 other._gains,
                 null_space_damping=other._null_space_damping,
+                backend=other._backend,
                 converter=converter,
             )
 
@@ -574,6 +595,11 @@ def FsImpedanceController_(T):
                 )
 
         @property
+        def backend(self) -> str:
+            """What computes the float path: "numba" or "python"."""
+            return self._backend
+
+        @property
         def plant(self):
             """The controller's own plant (scalar type T)."""
             return self._plant
@@ -609,10 +635,13 @@ def FsImpedanceController_(T):
             value carries what it needs, so contexts may interleave.
             """
             plant, plant_context = self._plant, self._plant_context
-            values = _values(x)
-            finite = np.isfinite(values).all()
+            if self._compiled:
+                finite = station_kernels.all_finite(x)
+            else:
+                values = _values(x)
+                finite = np.isfinite(values).all()
             if not finite:
-                if not np.isfinite(values[: self._nq]).all():
+                if not np.isfinite(_values(x)[: self._nq]).all():
                     return None
                 x = x.copy()
                 x[self._nq :] = 0.0
@@ -636,6 +665,22 @@ def FsImpedanceController_(T):
                 tau_g = tau_g[index]
                 J = J[:, index]
             v = x[self._nq :]
+            if self._compiled:
+                Lambda_inv = np.empty((6, 6))
+                V_WE = np.empty(6)
+                station_kernels.task_inertia(M, J, v, Lambda_inv, V_WE)
+                return ArmKinematics(
+                    tau_g=tau_g,
+                    M=M,
+                    Cv=Cv,
+                    v=v,
+                    J=J,
+                    Jdot_v=Jdot_v,
+                    p_WE=X_WE.translation(),
+                    quaternion_WE=X_WE.rotation().ToQuaternion().wxyz(),
+                    V_WE=V_WE,
+                    Lambda_inv=Lambda_inv,
+                )
             if T is float:
                 # M^-1 J^T by a Cholesky solve (M is symmetric positive
                 # definite): cheaper and more accurate than an inverse.
@@ -669,6 +714,10 @@ def FsImpedanceController_(T):
                 return zero, zero, 0
             if kinematics.M is None:
                 return self._hold(kinematics)
+            if self._compiled:
+                result = self._compiled_torques(context, kinematics)
+                if result is not None:
+                    return result
             desired = [port.Eval(context) for port in self._desired_ports]
             F_port = self._ports["F_ext_W"]
             F_ext_W = F_port.Eval(context) if F_port.HasValue(context) else None
@@ -703,6 +752,48 @@ def FsImpedanceController_(T):
             if not np.isfinite(_values(tau)).all():
                 return self._hold(kinematics)
             return (tau, *self._saturate(tau))
+
+        def _compiled_torques(self, context, kinematics):
+            """_torques_from_inputs by :func:`station_kernels.impedance_law`;
+            None where the reference law must run (a zero stiffness)."""
+            k = kinematics
+            p_WD, quaternion_WD, V_WD, A_WD, R_WF = [
+                port.Eval(context) for port in self._desired_ports
+            ]
+            F_port = self._ports["F_ext_W"]
+            has_F = F_port.HasValue(context)
+            F_ext_W = F_port.Eval(context) if has_F else self._no_wrench
+            stiffness = context.get_numeric_parameter(self._stiffness).get_value()
+            tau_unsaturated = np.empty(self._nv)
+            tau = np.empty(self._nv)
+            count = station_kernels.impedance_law(
+                k.tau_g,
+                k.M,
+                k.Cv,
+                k.v,
+                k.J,
+                k.Jdot_v,
+                k.p_WE,
+                k.quaternion_WE,
+                k.V_WE,
+                k.Lambda_inv,
+                p_WD,
+                quaternion_WD,
+                V_WD,
+                A_WD,
+                R_WF,
+                F_ext_W,
+                has_F,
+                stiffness,
+                self._null_space_damping,
+                self._negative_limits_v,
+                self._limits_v,
+                tau_unsaturated,
+                tau,
+            )
+            if count == station_kernels.LAW_REFERENCE:
+                return None
+            return tau_unsaturated, tau, count
 
         def _saturate(self, tau):
             """tau clipped at the effort limits, and the number clipped."""

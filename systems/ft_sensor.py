@@ -32,7 +32,10 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from kinrefine.systems.station_backend import kernels, resolve_backend
 from kinrefine.systems.validation import as_array, finite, positive_finite
+
+station_kernels = kernels()
 
 
 @dataclass(frozen=True)
@@ -134,8 +137,21 @@ class WristForceTorqueSensor(LeafSystem):
         tool_mass: float = 0.0,
         p_SCm=(0.0, 0.0, 0.0),
         gravity_W=(0.0, 0.0, -9.81),
+        backend: str | None = None,
     ):
+        """
+        Args:
+            weld_joint_index: the weld between flange and tool.
+            options: the sensor's imperfections and processing.
+            tool_body_index, tool_mass, p_SCm, gravity_W: the tool load
+                compensated with ``options.gravity_compensation``.
+            backend: "numba" (:func:`station_kernels.sensor_update`) or
+                "python" (the reference update) for the sample's
+                arithmetic; None takes
+                :func:`~kinrefine.systems.station_backend.default_backend`.
+        """
         super().__init__()
+        self._backend = resolve_backend(backend)
         self._joint = int(weld_joint_index)
         self._options = options
         self._alpha = options.smoothing()
@@ -164,8 +180,19 @@ class WristForceTorqueSensor(LeafSystem):
             )
         # State: low-pass y (6), held output (6), fault, sample count.
         self._state = self.DeclareDiscreteState(BasicVector(np.zeros(14)))
+        if self._backend == "numba":
+            # R_WS (9), g_W (3), p_SCm (3), mass: the compensation's inputs.
+            self._weight_inputs = np.zeros(16)
+            self._weight_inputs[9:12] = self._g_W
+            self._weight_inputs[12:15] = self._p_SCm_floats
+            self._weight_inputs[15] = self._mass
+            self._bias = np.array(self._bias_floats)
+            self._no_noise = np.zeros(6)
+            station_kernels.warm_up()
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=options.period, offset_sec=options.period, update=self._update
+            period_sec=options.period,
+            offset_sec=options.period,
+            update=self._update if self._backend == "python" else self._update_compiled,
         )
         self.DeclareVectorOutputPort(
             "F_S",
@@ -185,6 +212,11 @@ class WristForceTorqueSensor(LeafSystem):
         )
 
     @property
+    def backend(self) -> str:
+        """What computes the samples: "numba" or "python"."""
+        return self._backend
+
+    @property
     def period(self) -> float:
         """Sample period [s]."""
         return self._options.period
@@ -200,6 +232,42 @@ class WristForceTorqueSensor(LeafSystem):
             p_SCm=tool.p_SCm,
             **kwargs,
         )
+
+    def _update_compiled(self, context, discrete_state):
+        # Drake hands the update a copy of the current state: the kernel
+        # works on it in place.
+        x = discrete_state.get_mutable_vector(self._state).get_mutable_value()
+        reaction = self._reaction.Eval(context)[self._joint].get_coeffs()
+        noise = self._sample_noise(x[13]) if self._has_noise else self._no_noise
+        compensate = self._poses is not None
+        if compensate:
+            R_WS = self._poses.Eval(context)[self._body].rotation().matrix()
+            self._weight_inputs[0:9] = R_WS.ravel()
+        station_kernels.sensor_update(
+            x,
+            reaction,
+            self._bias,
+            noise,
+            self._has_noise,
+            self._weight_inputs,
+            compensate,
+            self._alpha,
+        )
+
+    def _sample_noise(self, count):
+        """The noise of sample ``count`` (see :meth:`_update`)."""
+        self._philox.state = {
+            "bit_generator": "Philox",
+            "state": {
+                "counter": np.array((int(count), 0, 0, 0), dtype=np.uint64),
+                "key": self._philox_key,
+            },
+            "buffer": np.zeros(4, dtype=np.uint64),
+            "buffer_pos": 4,
+            "has_uint32": 0,
+            "uinteger": 0,
+        }
+        return self._noise_std * self._noise.standard_normal(6)
 
     def _update(self, context, discrete_state):
         # On plain floats: at 1 kHz numpy's per-call overhead on 6-vectors

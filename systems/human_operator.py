@@ -103,7 +103,10 @@ Decisions where neither the paper nor the brief fixes the model:
 * **Cost.** The 1 kHz update and output work on plain floats (numpy's
   per-call overhead on 3-vectors exceeds the arithmetic), the state is one
   flat vector, and the wrench is computed once per context change and shared
-  by both wrench outputs through a cache entry.
+  by both wrench outputs through a cache entry.  With ``backend="numba"``
+  (the default when numba imports) the wrench and the update run as
+  compiled kernels (:mod:`kinrefine.systems.station_kernels`), the same
+  float operations in the same order: bit-identical.
 """
 
 import bisect
@@ -122,7 +125,10 @@ from kinrefine.systems.quaternions import (
     quat_log_relative,
     quat_multiply,
 )
+from kinrefine.systems.station_backend import kernels, resolve_backend
 from kinrefine.systems.validation import as_array, check_strictly_increasing, finite
+
+station_kernels = kernels()
 
 PROGRESS_END_TOLERANCE = 1e-6
 """Largest gap accepted between a path's first (last) progress and 0 (1)."""
@@ -761,6 +767,7 @@ class HumanOperator(LeafSystem):
         *,
         initial_progress: float = 0.0,
         feel_tangent: bool = False,
+        backend: str | None = None,
     ):
         """
         Args:
@@ -774,8 +781,14 @@ class HumanOperator(LeafSystem):
             feel_tangent: declare the ``t_p`` input, the axis along which
                 the robot lets itself be pushed (module docstring, "Felt
                 tangent"); the hand pushes along it and pulls normal to it.
+            backend: "numba" (the kernels of
+                :mod:`kinrefine.systems.station_kernels`) or "python" (the
+                reference code of this module) for the wrench and the
+                update; None takes
+                :func:`~kinrefine.systems.station_backend.default_backend`.
         """
         super().__init__()
+        self._backend = resolve_backend(backend)
         if not isinstance(target, TargetPath):
             raise ValueError(
                 f"target must be a TargetPath, got {type(target).__name__}"
@@ -834,6 +847,8 @@ class HumanOperator(LeafSystem):
         self._noise_seed = int(params.noise_seed)
         self._noise_block_index = -1
         self._noise_block = []
+        self._noise_array_index = -1
+        self._noise_array = None
         self._profiles = tuple(
             (
                 [float(k[0]) for k in leg.speed_profile],
@@ -843,6 +858,8 @@ class HumanOperator(LeafSystem):
             else None
             for leg in self._plan
         )
+        if self._backend == "numba":
+            self._prepare_kernels()
 
         idx = OPERATOR_IDX
         x0 = np.zeros(idx.ring_start + self._delay_ticks)
@@ -858,7 +875,9 @@ class HumanOperator(LeafSystem):
         self._t_p_port = self.DeclareVectorInputPort("t_p", 3) if feel_tangent else None
         self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=time_step, offset_sec=0.0, update=self._update
+            period_sec=time_step,
+            offset_sec=0.0,
+            update=self._update if self._backend == "python" else self._update_compiled,
         )
         state_only = {self.xd_ticket()}
         wrench_prerequisites = {
@@ -872,8 +891,16 @@ class HumanOperator(LeafSystem):
         self._wrench_cache = self.DeclareCacheEntry(
             description="hand wrench [M_W; F_W; M_T; F_T]",
             value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make([0.0] * 12),
-                calc=self._calc_wrenches,
+                allocate=(
+                    (lambda: AbstractValue.Make(np.zeros(12)))
+                    if self._backend == "numba"
+                    else (lambda: AbstractValue.Make([0.0] * 12))
+                ),
+                calc=(
+                    self._calc_wrenches_compiled
+                    if self._backend == "numba"
+                    else self._calc_wrenches
+                ),
             ),
             prerequisites_of_calc=wrench_prerequisites,
         )
@@ -904,6 +931,11 @@ class HumanOperator(LeafSystem):
         )
 
     # ------------------------------------------------------- accessors
+    @property
+    def backend(self) -> str:
+        """What computes the wrench and the update: "numba" or "python"."""
+        return self._backend
+
     @property
     def target(self) -> TargetPath:
         return self._target
@@ -1091,6 +1123,131 @@ class HumanOperator(LeafSystem):
         progress, directions = self._push_directions
         k = min(max(bisect.bisect_right(progress, sigma) - 1, 0), len(progress) - 2)
         return directions[k]
+
+    # -------------------------------------------------- compiled backend
+    def _prepare_kernels(self):
+        """The arrays the kernels of :mod:`station_kernels` read."""
+        sk = station_kernels
+        target = self._target
+        params = self._params
+        knots = np.array(target._knots)
+        rates = (
+            np.array(target._dp),
+            np.array(target._half_r),
+            np.array(target._omega),
+        )
+        progress, directions = self._push_directions
+        self._kernel_target = (
+            knots,
+            np.array(target._p),
+            np.array(target._q),
+            *rates,
+            np.array(progress),
+            np.array(directions),
+        )
+        vector = np.zeros(sk.OPERATOR_PARAMETER_SIZE + 6)
+        vector[sk.OP_K : sk.OP_D_R + 1] = self._gains
+        vector[sk.OP_PUSH_GAIN] = self._push_gain
+        vector[sk.OP_DWELL_PUSH] = params.dwell_push
+        vector[sk.OP_ANTICIPATE] = 1.0 if self._anticipate else 0.0
+        if self._correction is not None:
+            vector[sk.OP_CORRECTION_ON] = 1.0
+            (
+                vector[sk.OP_RATE_P],
+                vector[sk.OP_RATE_R],
+                vector[sk.OP_LEAK],
+                vector[sk.OP_MAX_FORCE],
+                vector[sk.OP_MAX_TORQUE],
+            ) = self._correction
+        vector[sk.OP_FELT_TOLERANCE] = FELT_TANGENT_TOLERANCE
+        vector[sk.OP_TIME_STEP] = self._time_step
+        vector[sk.OP_TOLERANCE] = params.tolerance
+        vector[sk.OP_PATIENCE] = params.patience
+        vector[sk.OP_MAX_LEAD] = params.max_lead
+        vector[sk.OP_DELAY_TICKS] = self._delay_ticks
+        vector[sk.OP_PAUSE_TICKS] = self._pause_ticks
+        vector[sk.OP_NOISE_ON] = 1.0 if self._noise_on else 0.0
+        vector[sk.OP_NOISE_DECAY] = self._noise_decay
+        vector[sk.OP_NOISE_DRIVE :] = self._noise_drive
+        self._kernel_params = vector
+        legs, knots_list, values_list = [], [], []
+        for leg, profile in zip(self._plan, self._profiles):
+            if profile is None:
+                legs.append((leg.to, leg.speed, leg.dwell, 0.0, 0.0))
+            else:
+                start = len(knots_list)
+                knots_list += profile[0]
+                values_list += profile[1]
+                legs.append((leg.to, leg.speed, leg.dwell, start, len(profile[0])))
+        self._kernel_legs = np.array(legs, dtype=float).reshape(-1, 5)
+        self._kernel_profiles = (
+            np.array(knots_list or [0.0]),
+            np.array(values_list or [0.0]),
+        )
+        self._no_vector = np.zeros(3)
+        self._no_quaternion = np.array((1.0, 0.0, 0.0, 0.0))
+        self._no_noise = np.zeros(6)
+        sk.warm_up()
+
+    def _calc_wrenches_compiled(self, context, abstract_value):
+        """_calc_wrenches by :func:`station_kernels.operator_wrenches`."""
+        x = context.get_discrete_state_vector().value()
+        wrenches = abstract_value.get_mutable_value()
+        if x[OPERATOR_IDX.leg] < 0.0:
+            # Let go: zero whatever the inputs (the kernel's first test).
+            wrenches[:] = 0.0
+            return
+        t_p_port = self._t_p_port
+        station_kernels.operator_wrenches(
+            x,
+            self._p_port.Eval(context),
+            self._q_port.Eval(context),
+            self._V_port.Eval(context),
+            self._no_vector if t_p_port is None else t_p_port.Eval(context),
+            t_p_port is not None,
+            self._kernel_params,
+            *self._kernel_target,
+            wrenches,
+        )
+
+    def _update_compiled(self, context, discrete_state):
+        """_update by :func:`station_kernels.operator_update`."""
+        # Drake hands the update a copy of the current state: the kernel
+        # works on it in place.
+        x = discrete_state.get_mutable_vector().get_mutable_value()
+        white = (
+            self._white_noise_row(int(x[OPERATOR_IDX.tick]))
+            if self._noise_on
+            else self._no_noise
+        )
+        if self._correction is not None and x[OPERATOR_IDX.leg] >= 0.0:
+            p_WT, q_WT = self._p_port.Eval(context), self._q_port.Eval(context)
+            t_p_port = self._t_p_port
+            t_p = self._no_vector if t_p_port is None else t_p_port.Eval(context)
+        else:
+            p_WT, q_WT, t_p = self._no_vector, self._no_quaternion, self._no_vector
+        station_kernels.operator_update(
+            x,
+            float(self._progress_port.Eval(context)[0]),
+            white,
+            p_WT,
+            q_WT,
+            t_p,
+            self._t_p_port is not None,
+            self._kernel_params,
+            *self._kernel_target,
+            self._kernel_legs,
+            *self._kernel_profiles,
+        )
+
+    def _white_noise_row(self, tick: int) -> np.ndarray:
+        """:meth:`_white_noise` as a row of a float array (same numbers)."""
+        block, row = divmod(tick, NOISE_BLOCK_SIZE)
+        if block != self._noise_array_index:
+            generator = np.random.default_rng((self._noise_seed, block))
+            self._noise_array = generator.standard_normal((NOISE_BLOCK_SIZE, 6))
+            self._noise_array_index = block
+        return self._noise_array[row]
 
     # ---------------------------------------------------------- update
     def _white_noise(self, tick: int) -> list:

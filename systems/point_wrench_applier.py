@@ -48,12 +48,15 @@ class PointWrenchApplier(LeafSystem):
             self._calc,
         )
 
+        # One ExternallyAppliedSpatialForce, refilled at every calc:
+        # set_value copies it into the output, so no context shares it.
+        self._force = ExternallyAppliedSpatialForce()
+        self._force.body_index = self._body_index
+        self._force.p_BoBq_B = self._p_BoBq_B
+
     def _calc(self, context, output):
-        wrench = self._wrench.Eval(context)
-        force = ExternallyAppliedSpatialForce()
-        force.body_index = self._body_index
-        force.p_BoBq_B = self._p_BoBq_B
-        force.F_Bq_W = SpatialForce(tau=wrench[:3], f=wrench[3:])
+        force = self._force
+        force.F_Bq_W = SpatialForce(self._wrench.Eval(context))
         output.set_value([force])
 
 

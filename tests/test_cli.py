@@ -1,5 +1,6 @@
 """The kinrefine command line, run as a user runs it."""
 
+import importlib
 import json
 import subprocess
 import sys
@@ -148,11 +149,25 @@ def test_simulate_names_every_robot_scenario(capsys):
     error = capsys.readouterr().err
     for name in ("point", "panda-pih", "panda-grinding", "ur10-assembly"):
         assert name in error
-    # A replay exists for the robot-free scenario only (so far).
-    assert main(["simulate", "ur10-assembly", "--replay"]) == 2
-    assert "--replay is available for the point scenario only" in (
-        capsys.readouterr().err
-    )
+    assert "dual-lwr-poles" in error
+
+
+def test_every_robot_scenario_has_a_runner_with_progress_and_a_replay():
+    """Each robot scenario runs through one path (cli._simulate_robot): its
+    runner takes the progress callback, and write_robot_replay knows its
+    result."""
+    import inspect
+
+    from kinrefine.cli import ROBOT_SCENARIOS, _robot_module
+    from kinrefine.diagrams.scenario_files import SCENARIO_KINDS
+
+    assert set(ROBOT_SCENARIOS) == set(SCENARIO_KINDS) - {"point"}
+    source = inspect.getsource(importlib.import_module("kinrefine.analysis.replay"))
+    for kind in ROBOT_SCENARIOS:
+        *_, runner = _robot_module(kind)
+        assert "progress" in inspect.signature(runner).parameters, kind
+        result_class = runner.__annotations__["return"].rsplit(".", 1)[-1]
+        assert result_class in source, (kind, result_class)
 
 
 def test_figures_takes_its_options(capsys):

@@ -24,10 +24,35 @@ from kinrefine.systems.dual_arm import absolute_relative_poses
 
 
 @pytest.fixture(scope="module")
-def session(tmp_path_factory):
+def progress_calls():
+    return []
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory, progress_calls):
     out = tmp_path_factory.mktemp("dual_lwr_poles")
-    result = run_dual_lwr_poles(out_dir=out, quick=True)
+    result = run_dual_lwr_poles(
+        out_dir=out,
+        quick=True,
+        progress=lambda t, fraction: progress_calls.append((t, fraction)),
+    )
     return result, out
+
+
+def test_the_runner_reports_its_progress(session, progress_calls):
+    """The progress callback (a ProgressReporter in the CLI) is called from
+    the session loop every 50 ms of simulated time, with the time rising
+    and the estimated fraction of the plan rising from 0 to 1."""
+    result, _ = session
+    times, fractions = np.array(progress_calls).T
+    assert len(times) > 100
+    np.testing.assert_allclose(np.diff(times), 0.05, atol=1e-6)
+    session_end = sum(
+        entry.get("duration_s", 0.0) for entry in result.metrics["passes"]
+    )
+    assert times[-1] == pytest.approx(session_end, abs=1e-6)
+    assert np.all(np.diff(fractions) >= 0.0)
+    assert 0.0 <= fractions[0] < 0.05 and fractions[-1] == 1.0
 
 
 def test_intended_path_clears_the_obstacle_and_keeps_the_ends():

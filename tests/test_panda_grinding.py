@@ -17,7 +17,6 @@ import pytest
 from kinrefine.diagrams.panda_grinding import (
     DRUM_FACE_OFFSET,
     PandaGrindingScenario,
-    force_along_path,
     grinding_demonstration,
     intended_path,
     path_timing,
@@ -78,34 +77,28 @@ def test_after_refinement_the_force_is_in_band(session):
     replay = session.metrics["final_replay"]
     low, high = session.scenario.band_N
     assert not replay["tripped"] and replay["stop_progress"] >= 0.999
-    # Measured 95.5 % of the band's samples within 2.5-7.5 N, mean 5.55 N.
-    # The rest is one excursion at the start of the band (progress 0.10 to
-    # 0.133, up to 10.4 N), where the speed ramp ends: beyond 0.14 every
-    # sample is in band (measured 3.26-7.4 N).
-    assert replay["in_band_fraction"] >= 0.9
-    assert replay["force_mean_N"] == pytest.approx(5.0, abs=1.0)
-    logs = session.replay_logs["final_replay"]
-    times = logs["progress"].sample_times()
-    beyond = force_along_path(
-        logs,
-        times[0],
-        times[-1],
-        session.scenario.__class__(band_progress=(0.14, 0.9)),
-    )
-    assert beyond["in_band"], beyond
-    assert low <= beyond["force_min_N"] and beyond["force_max_N"] <= high
+    # The criterion: every sample over progress 0.1-0.9 within
+    # 2.5-7.5 N.  Measured 3.89-6.36 N, mean 5.2 N: the margins, 1.4 N below
+    # and 1.1 N above, are what a third pass spends (3.86-7.38 N measured;
+    # module docstring, "Learning fraction").
+    assert replay["in_band"], replay
+    assert replay["in_band_fraction"] == 1.0
+    assert low + 0.5 <= replay["force_min_N"]
+    assert replay["force_max_N"] <= high - 0.5
+    assert replay["force_mean_N"] == pytest.approx(5.0, abs=0.5)
 
 
 def test_the_path_error_falls(session):
     passes = session.metrics["passes"]
     assert len(passes) == 3
-    # Measured RMS 9.5 -> 4.9 -> 4.1 mm to the intended path (the rest is
-    # at the speed ramps and along the path); monotone, the last at most
-    # half the first.
+    # Measured RMS 9.5 -> 1.63 -> 0.89 mm to the intended path (the rest
+    # mostly along the path, where d'' of eq 24 does not learn: the second
+    # shoe's path is 3.8 mm longer at each end); monotone, the last under a
+    # sixth of the first (measured 0.094).
     rms = [p["position_rms_m"] for p in passes]
     assert rms[0] == pytest.approx(9.5e-3, abs=0.3e-3)
     assert all(b < a for a, b in itertools.pairwise(rms))
-    assert rms[-1] < 0.5 * rms[0]
+    assert rms[-1] < rms[0] / 6.0
 
 
 def test_nothing_is_nan(session):

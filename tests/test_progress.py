@@ -75,3 +75,38 @@ def test_expected_leg_durations_of_the_default_plan():
     # 1 / pace integrated over the piecewise-linear profile 0.1 -> 0.25 -> 0.1:
     # 2 x 0.5 ln(2.5) / 0.15; 201 trapezoids agree to 1e-4.
     np.testing.assert_allclose(dut[6], np.log(2.5) / 0.15 + 0.5, rtol=1e-4)
+
+
+def test_plan_durations_count_the_start_dwell_and_speed_profile():
+    from kinrefine.analysis.progress import expected_plan_durations
+    from kinrefine.systems.human_operator import Leg
+
+    plan = [
+        Leg(to=1.0, speed=0.2),
+        Leg(to=0.3, speed=0.1, dwell=2.0),
+        Leg(to=0.8, speed=0.2, speed_profile=[[0.3, 0.1], [0.8, 0.1]]),
+    ]
+    dut = expected_plan_durations(plan, turn_pause=0.5, start=0.6)
+    # From 0.6 (where the hand takes hold) to 1 at 0.2 /s; back to 0.3 at
+    # 0.1 /s, the pause and the dwell; the profile's 0.1 /s over 0.5.
+    np.testing.assert_allclose(dut, [2.0, 7.0 + 0.5 + 2.0, 5.0 + 0.5])
+
+
+def test_leg_progress_reports_rising_fractions_and_returns_the_leg():
+    from kinrefine.analysis.progress import LegProgress
+    from kinrefine.systems.human_operator import Leg
+
+    calls = []
+    plan = [Leg(to=1.0, speed=0.5), Leg(to=0.0, speed=0.5)]  # 2 s, 2.5 s
+    dut = LegProgress(lambda t, f: calls.append((t, f)), plan, 0.5)
+    legs = [0, 0, 1, 1, -1]
+    for t, leg in zip((0.0, 1.0, 2.2, 10.0, 10.5), legs):
+        assert dut(t, leg) == leg
+    fractions = [f for _, f in calls]
+    # 1 s into the 2 s leg of 4.5 s; the next leg's start; an overrun leg
+    # stays at 95 % of its estimate; done.
+    np.testing.assert_allclose(
+        fractions, [0.0, 1.0 / 4.5, 2.0 / 4.5, (2.0 + 0.95 * 2.5) / 4.5, 1.0]
+    )
+    # Without a callback it only watches the leg.
+    assert LegProgress(None, plan, 0.5)(1.0, 1) == 1

@@ -4,6 +4,8 @@ Chromium is Debian's ``chromium`` package, which ``.ci/run`` installs; the
 test fails (it does not skip) without it, so that CI cannot pass untested.
 """
 
+import contextlib
+import io
 import json
 import shutil
 import subprocess
@@ -160,7 +162,7 @@ def _path_pixels(pixels):
     return np.count_nonzero(orange), np.count_nonzero(target & (red < 60))
 
 
-def _check_robot_replay(html, frames, metrics, parts, tmp_path):
+def _check_robot_replay(html, frames, metrics, parts, tmp_path, min_path_pixels=20):
     text = html.read_text()
     assert "<script src=" not in text.replace(" ", "")
     # The viewer (~2.3 MB), the arm's collision meshes as OBJ and the scene
@@ -181,7 +183,7 @@ def _check_robot_replay(html, frames, metrics, parts, tmp_path):
     # measured 51 orange and 41 green pixels (peg-in-hole), 103 and 36
     # (grinding) at 15 fps, the camera and the last frame alike at 10.
     orange, green = _path_pixels(pixels)
-    assert orange > 20 and green > 20, (orange, green)
+    assert orange > min_path_pixels and green > min_path_pixels, (orange, green)
 
 
 def test_panda_pih_replay_renders_robot_hole_and_paths(pih_replay, tmp_path):
@@ -198,3 +200,77 @@ def test_panda_grinding_replay_renders_robot_shoe_and_paths(grinding_replay, tmp
     metrics["simulation"]["simulated_time_s"] -= first
     # The original policy's replay, the session and the final replay.
     _check_robot_replay(html, frames, metrics, 3, tmp_path)
+
+
+# Shortened for the test: one leg over the obstacle's near half at 1.5
+# times the pace, an operator who waits 0.5 s, the insertion in 1 s: 4 s of
+# session and 1.2 s of insertion, about 20 s of wall time.
+DUAL_LWR_POLES_QUICK = """dual-lwr-poles:
+  passes: [[[0.6, 0.3]]]
+  operator: {patience: 0.5}
+  insertion_duration_s: 1.0
+  insertion_settle_s: 0.2
+"""
+
+
+@pytest.fixture(scope="module")
+def dual_lwr_poles_replay(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("dual_lwr_poles_replay")
+    path = folder / "quick.yaml"
+    path.write_text(DUAL_LWR_POLES_QUICK)
+    argv = ["simulate", "--scenario", str(path), "--out", str(folder), "--quiet"]
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        assert main([*argv, "--replay", "--replay-fps", "10"]) == 0
+    out = stdout.getvalue()
+    frames = int(out.split("replay at 10 fps: ")[1].split(" frames")[0])
+    metrics = json.loads((folder / "metrics.json").read_text())
+    return folder / "replay.html", frames, metrics
+
+
+def test_dual_lwr_poles_replay_renders_both_arms_socket_and_paths(
+    dual_lwr_poles_replay, tmp_path
+):
+    html, frames, metrics = dual_lwr_poles_replay
+    assert "insertion" in metrics
+    # The session and the insertion.  Both arms are drawn from the LWR 4's
+    # primitives (light grey, not their KUKA orange: that is the refined
+    # path's colour); the paths of the absolute frame are 15 cm across
+    # beside the arms' 1.2 m, so fewer of their pixels show: measured 16
+    # orange and 58 green.
+    _check_robot_replay(html, frames, metrics, 2, tmp_path, min_path_pixels=8)
+
+
+# Shortened for the test: after the failing attempt, one leg back up to
+# progress 0.8, then the final replay: about 12 s simulated, 20 s of wall
+# time.  (Independent of the scenario's own pass plan, which is being tuned.)
+UR10_ASSEMBLY_QUICK = """ur10-assembly:
+  passes: [[[0.8, 0.2]]]
+  max_session_time: 10.0
+"""
+
+
+@pytest.fixture(scope="module")
+def ur10_assembly_replay(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("ur10_assembly_replay")
+    path = folder / "quick.yaml"
+    path.write_text(UR10_ASSEMBLY_QUICK)
+    argv = ["simulate", "--scenario", str(path), "--out", str(folder), "--quiet"]
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        assert main([*argv, "--replay", "--replay-fps", "10"]) == 0
+    out = stdout.getvalue()
+    frames = int(out.split("replay at 10 fps: ")[1].split(" frames")[0])
+    metrics = json.loads((folder / "metrics.json").read_text())
+    return folder / "replay.html", frames, metrics
+
+
+def test_ur10_assembly_replay_renders_robot_housing_and_paths(
+    ur10_assembly_replay, tmp_path
+):
+    html, frames, metrics = ur10_assembly_replay
+    # The session (the attempt and the leg) and the final replay.  The
+    # camera looks at the bore's entry, where the paths part by millimetres
+    # (before it the refined path lies under the intended one): measured 15
+    # orange and 50 green pixels.
+    _check_robot_replay(html, frames, metrics, 2, tmp_path, min_path_pixels=8)

@@ -7,17 +7,20 @@ import shutil
 import pytest
 
 from kinrefine.cli import main
+from kinrefine.diagrams.dual_lwr import DualLwrPolesScenario
 from kinrefine.diagrams.panda_grinding import PandaGrindingScenario
 from kinrefine.diagrams.panda_refinement import PandaPihScenario
 from kinrefine.diagrams.point_refinement import PointScenario
 from kinrefine.diagrams.scenario_files import (
     ScenarioFileError,
     dump_scenario,
+    format_scenario,
     load_scenario,
     resolve_scenario_path,
     scenario_kind,
     shipped_scenarios,
 )
+from kinrefine.diagrams.ur10_assembly import Ur10AssemblyScenario
 
 
 def test_shipped_files_are_the_builtin_scenarios():
@@ -27,6 +30,8 @@ def test_shipped_files_are_the_builtin_scenarios():
         "point_c",
         "panda_pih",
         "panda_grinding",
+        "ur10_assembly",
+        "dual_lwr_poles",
     }
 
 
@@ -46,6 +51,83 @@ def test_shipped_panda_file_equals_builtin_default(name, schema):
     top = {key for key in top if not key.startswith("-")}
     fields = {item.name for item in dataclasses.fields(schema)}
     assert fields <= top, fields - top
+
+
+def _spelled_out_keys(text: str) -> set[str]:
+    """The dotted keys of a scenario file's mappings (below the kind)."""
+    keys, path = set(), []
+    for line in text.splitlines():
+        stripped = line.strip()
+        if not stripped or stripped.startswith(("#", "-")) or ":" not in line:
+            continue
+        depth = (len(line) - len(line.lstrip())) // 2
+        if depth == 0:
+            continue
+        path[depth - 1 :] = [stripped.split(":")[0]]
+        keys.add(".".join(path))
+    return keys
+
+
+def _dataclass_keys(value, prefix="") -> set[str]:
+    keys = set()
+    for item in dataclasses.fields(value):
+        keys.add(prefix + item.name)
+        child = getattr(value, item.name)
+        if dataclasses.is_dataclass(child):
+            keys |= _dataclass_keys(child, f"{prefix}{item.name}.")
+    return keys
+
+
+@pytest.mark.parametrize(
+    ("name", "schema"),
+    [("dual_lwr_poles", DualLwrPolesScenario), ("ur10_assembly", Ur10AssemblyScenario)],
+)
+def test_generated_file_equals_builtin_default_and_its_generator(name, schema):
+    """The dual-lwr-poles and ur10-assembly files are generated from the
+    dataclass's defaults (python -m kinrefine.diagrams.scenario_comments):
+    each loads as the default, spells out every key at every level with a
+    comment, and is what the generator writes now (regenerate after a
+    change of the defaults)."""
+    from kinrefine.diagrams.scenario_comments import COMMENTS, HEADERS
+
+    path = shipped_scenarios()[name]
+    dut = load_scenario(path)
+    assert dut == schema()
+    kind = name.replace("_", "-")
+    assert scenario_kind(dut) == kind
+    text = path.read_text()
+    assert _spelled_out_keys(text) == _dataclass_keys(schema())
+    expected = format_scenario(schema(), COMMENTS[kind], HEADERS[kind])
+    assert text == expected, (
+        f"{path.name} is not what its generator writes: run "
+        f"python -m kinrefine.diagrams.scenario_comments {kind}"
+    )
+    if kind == "dual-lwr-poles":
+        # Every key commented (ur10-assembly's fields are still moving: a
+        # new one is written without a comment until it gets one).
+        undocumented = _dataclass_keys(schema()) - set(COMMENTS[kind])
+        assert not undocumented, f"no comment for {sorted(undocumented)}"
+
+
+def test_tuples_read_from_lists_and_round_trip(tmp_path):
+    """yaml_load_typed has no tuples: the station's tuple fields and the
+    ImpedanceGains' are YAML lists, handed back as tuples."""
+    path = tmp_path / "poles.yaml"
+    path.write_text(
+        "dual-lwr-poles:\n"
+        "  station:\n"
+        "    start_position: [0.5, 0.05, 0.5]\n"
+        "    arm_gains: {translational: [600, 600, 600]}\n"
+        "  passes: [[[0.5, 0.3]]]\n"
+    )
+    dut = load_scenario(path)
+    assert dut.station.start_position == (0.5, 0.05, 0.5)
+    assert dut.station.arm_gains.translational == (600.0, 600.0, 600.0)
+    # Left out: the scenario's defaults (the station logs at 1 ms).
+    assert dut.station.arm_gains.rotational == (50.0, 50.0, 50.0)
+    assert dut.station.log_period == 1e-3
+    assert dut.passes == [[[0.5, 0.3]]]
+    assert load_scenario(dump_scenario(dut, tmp_path / "copy.yaml")) == dut
 
 
 @pytest.mark.parametrize("variant", ["a", "b", "c"])
@@ -106,7 +188,8 @@ ERRORS = [
     (
         "pont:\n  variant: a\n",
         r"unknown scenario kind 'pont' \(the top-level key\); expected one of "
-        r"point, panda-pih, panda-grinding; did you mean 'point'\?",
+        r"point, panda-pih, panda-grinding, ur10-assembly, dual-lwr-poles; "
+        r"did you mean 'point'\?",
     ),
     # A wrong type: the expected type in words.
     (
@@ -237,6 +320,106 @@ ERRORS = [
         "panda-grinding:\n  displacement: d_prime\n",
         r"panda-grinding\.displacement must be 'd' or 'd_double_prime'",
     ),
+    # ur10-assembly: tuples, legs with a dwell, ranges.
+    (
+        "ur10-assembly:\n  housing_ofset_m: [0, 0, 0]\n",
+        r"unknown key ur10-assembly\.housing_ofset_m; did you mean "
+        r"'housing_offset_m'\?",
+    ),
+    (
+        "ur10-assembly:\n  housing_offset_m: [0.003, 0.0]\n",
+        r"ur10-assembly\.housing_offset_m must be \[x, y, z\] \[m\], 3 numbers",
+    ),
+    (
+        "ur10-assembly:\n  passes: [[[0.7, 0.15, -1.0]]]\n",
+        r"ur10-assembly\.passes\[0\]\[0\] must be \[to, speed\] or \[to, speed, "
+        r"dwell\] with to in \[0, 1\] and speed > 0 \(dwell >= 0\)",
+    ),
+    (
+        "ur10-assembly:\n  passes: [[[0.7]]]\n",
+        r"ur10-assembly\.passes\[0\]\[0\] must be \[to, speed\] or \[to, speed, "
+        r"dwell\], got \[0\.7\]",
+    ),
+    (
+        "ur10-assembly:\n  free_space_learning_fraction: 1.5\n",
+        r"ur10-assembly\.free_space_learning_fraction must be in \[0, 1\]",
+    ),
+    (
+        "ur10-assembly:\n  gain_period_s: 0\n",
+        r"ur10-assembly\.gain_period_s must be positive, got 0\.0",
+    ),
+    (
+        "ur10-assembly:\n  phase_controller: {reversal_threshold: fast}\n",
+        r"ur10-assembly\.phase_controller\.reversal_threshold: expected a number",
+    ),
+    # dual-lwr-poles: the nested station, its tuples and ImpedanceGains.
+    (
+        "dual-lwr-poles:\n  station: {spacng: 1.0}\n",
+        r"unknown key dual-lwr-poles\.station\.spacng; did you mean 'spacing'\? "
+        r"DualLwrScenario has the keys spacing, ",
+    ),
+    (
+        "dual-lwr-poles:\n  station: {arm_gains: {translation: [1, 1, 1]}}\n",
+        r"unknown key dual-lwr-poles\.station\.arm_gains\.translation; "
+        r"did you mean 'translational'\? ImpedanceGains has the keys",
+    ),
+    (
+        "dual-lwr-poles:\n  station: {start_position: 0.5}\n",
+        r"dual-lwr-poles\.station\.start_position: expected a list of numbers, "
+        r"got 0\.5",
+    ),
+    (
+        "dual-lwr-poles:\n  station: {carry_offset: [0.1, x, 0.0]}\n",
+        r"dual-lwr-poles\.station\.carry_offset\[1\]: expected a number, got 'x'",
+    ),
+    (
+        "dual-lwr-poles:\n  station: {log_period: often}\n",
+        r"dual-lwr-poles\.station\.log_period: expected a number or null",
+    ),
+    (
+        "dual-lwr-poles:\n  held_arm: left\n",
+        r"dual-lwr-poles\.held_arm: expected an integer, got 'left'",
+    ),
+    (
+        "dual-lwr-poles:\n  station: {start_position: [0.5, 0.0]}\n",
+        r"dual-lwr-poles\.station\.start_position must be \[x, y, z\] \[m\], "
+        r"3 numbers, got \(0\.5, 0\.0\)",
+    ),
+    (
+        "dual-lwr-poles:\n  station: {arm_gains: {rotational: [50, 0, 50]}}\n",
+        r"dual-lwr-poles\.station\.arm_gains\.rotational stiffness must be 3 "
+        r"positive numbers",
+    ),
+    (
+        "dual-lwr-poles:\n  station: {relative_rotational_stiffness: [1e3, 1e3, 0]}\n",
+        r"dual-lwr-poles\.station\.relative_rotational_stiffness\[2\] must be "
+        r"positive, got 0\.0",
+    ),
+    (
+        "dual-lwr-poles:\n  station: {time_step: 0}\n",
+        r"dual-lwr-poles\.station\.time_step must be positive, got 0\.0",
+    ),
+    (
+        "dual-lwr-poles:\n  station: {phase_controller: {nu_max: -1}}\n",
+        r"dual-lwr-poles\.station\.phase_controller\.nu_max must be positive",
+    ),
+    (
+        "dual-lwr-poles:\n  held_arm: 3\n",
+        r"dual-lwr-poles\.held_arm must be 1 or 2, got 3",
+    ),
+    (
+        "dual-lwr-poles:\n  passes: [[[1.0, 0.2]], [[0.0, -0.2]]]\n",
+        r"dual-lwr-poles\.passes\[1\]\[0\] must be \[to, speed\] with to in "
+        r"\[0, 1\] and speed > 0, got \[0\.0, -0\.2\]",
+    ),
+    (
+        "dual-lwr-poles:\n  insertion_depth_m: 0.05\n",
+        r"dual-lwr-poles\.insertion_depth_m must be in \[0, 0\.04\], got 0\.05",
+    ),
+    (
+        "dual-lwr-poles:\n  regressor: batch\n",
+        r"dual-lwr-poles\.regressor must be one of kernel, filtered, augmented",
+    ),
 ]
 
 
@@ -321,9 +504,8 @@ PANDA_PIH_QUICK = {
     "max_session_time: 200.0 ": "max_session_time: 30.0 ",
 }
 PANDA_GRINDING_QUICK = {
-    "  - [[0.97, 0.15], [0.03, 0.15]]\n  - [[0.97, 0.15], [0.03, 0.15]]\n": (
-        "  - [[0.97, 0.3]]\n"
-    ),
+    "  - [[1.0, 0.15, 3.0], [0.0, 0.15, 3.0]]\n"
+    "  - [[1.0, 0.15, 3.0], [0.0, 0.15, 3.0]]\n": "  - [[1.0, 0.3]]\n",
     "velocity_profile: [[0.0, 0.15], [0.5, 0.25], [1.0, 0.15]]": (
         "velocity_profile: []"
     ),
@@ -375,7 +557,51 @@ def test_copied_and_edited_panda_grinding_file_runs_with_its_edits(tmp_path, cap
     assert metrics["nominal"]["pressing_depth_m"] == pytest.approx(
         6.0 / 500.0 + 6.0 / 5e4, rel=1e-12
     )
-    assert metrics["scenario"]["passes"] == [[[0.97, 0.3]]]
+    assert metrics["scenario"]["passes"] == [[[1.0, 0.3]]]
     assert len(metrics["passes"]) == 2
     assert "velocity_pass" not in metrics
+    assert load_scenario(out / "scenario.yaml") == load_scenario(path)
+
+
+# One leg over the obstacle's near half at 1.5 times the pace, no insertion,
+# an operator who waits at most 1 s: about 3 s simulated at the station's
+# realtime factor of 0.2-0.3.
+DUAL_LWR_POLES_QUICK = {
+    "  passes:\n  - [[1.0, 0.2]]\n  - [[0.0, 0.2]]\n  - [[1.0, 0.2]]\n": (
+        "  passes:\n  - [[0.5, 0.3]]\n"
+    ),
+    "insertion_depth_m: 0.02 ": "insertion_depth_m: 0.0  ",
+    "max_session_time: 60.0 ": "max_session_time: 10.0 ",
+}
+
+
+def test_copied_and_edited_dual_lwr_poles_file_runs_with_its_edits(tmp_path, capsys):
+    """Copy dual_lwr_poles.yaml, shorten it to one leg without the insertion
+    and move the obstacle's offset from 30 to 20 mm: the intended path
+    follows the edit (the policy starts 20 mm from it at the bump's peak)."""
+    path = tmp_path / "my_poles.yaml"
+    shutil.copy(shipped_scenarios()["dual_lwr_poles"], path)
+    _edit(
+        path,
+        {
+            **DUAL_LWR_POLES_QUICK,
+            "obstacle_offset_m: 0.03 ": "obstacle_offset_m: 0.02 ",
+        },
+    )
+    out = tmp_path / "out"
+    argv = ["simulate", "--scenario", str(path), "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert "dual-lwr-poles: position RMS" in captured.out
+    assert captured.err == ""
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["scenario"]["obstacle_offset_m"] == 0.02
+    assert metrics["scenario"]["passes"] == [[[0.5, 0.3]]]
+    assert len(metrics["passes"]) == 2
+    assert "insertion" not in metrics
+    # The bump's peak, 20 mm off the policy (30 mm with the shipped file).
+    assert metrics["passes"][0]["position_max_m"] == pytest.approx(0.02, rel=0.02)
+    # 0.5 progress at 0.3 /s (1.7 s), the robot's lag and the hand's 1 s of
+    # patience at the turn.
+    assert 1.5 < metrics["simulation"]["simulated_time_s"] < 10.0
     assert load_scenario(out / "scenario.yaml") == load_scenario(path)

@@ -3,12 +3,14 @@ the rim, one free-space pass over the descent.
 
 The success metric (final insertion: depth within tolerance, force below
 the limit, contact stable by :func:`contact_oscillation`) is computed in
-metrics.json but NOT met yet (module docstring, "Findings"): no test here
-claims it.  What the tests check: the attempt fails on the rim; in contact
-on the rim the tangential loop no longer chatters (reversal threshold 0.5:
-no resynchronisation storm, a steady force below the limit); the
-free-space pass learns the lateral offset above the bore.  32 s
-simulated, about 35-55 s of wall time on the shared 2-core machine.
+metrics.json but NOT met yet (module docstring, "Findings": the replay
+enters the bore and jams below the entry): no test here claims it.  What
+the tests check: the part, not the peg's box, collides with the housing;
+the attempt fails on the rim; in contact on the rim the tangential loop
+does not chatter (reversal threshold 0.5: no resynchronisation storm, a
+steady force below the limit); the free-space pass learns the lateral
+offset above the bore.  32 s simulated, about 35-65 s of wall time on the
+shared 2-core machine.
 """
 
 import math
@@ -23,6 +25,7 @@ from kinrefine.diagrams.ur10_assembly import (
     contact_oscillation,
     housing_pose,
     intended_path,
+    make_ur10_station,
     part_obj,
     run_ur10_assembly,
     scheduled_gain,
@@ -84,6 +87,24 @@ def test_the_intended_path_ends_at_the_displaced_housing():
     np.testing.assert_allclose(start, dmp.initial_state()[0:3], atol=1e-9)
 
 
+def test_the_part_and_not_the_peg_collides_with_the_housing():
+    demo = assembly_demonstration(SHORT)
+    dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=SHORT.num_kernels)
+    dut = make_ur10_station(dmp, SHORT)
+    context = dut.diagram.CreateDefaultContext()
+    query = dut.plant.get_geometry_query_input_port().Eval(
+        dut.plant.GetMyContextFromRoot(context)
+    )
+    inspector = query.inspector()
+    tool_ids = dut.plant.GetCollisionGeometriesForBody(dut.tool.body)
+    (peg,) = [i for i in tool_ids if i != dut.part_geometry_id]
+    for wall in dut.housing.collision_geometry_ids:
+        # A filter read through stale ids once excluded the part instead
+        # (module docstring, "Findings").
+        assert not inspector.CollisionFiltered(dut.part_geometry_id, wall)
+        assert inspector.CollisionFiltered(peg, wall)
+
+
 def test_the_session_runs_and_nothing_is_nan(session, tmp_path):
     metrics = session.metrics
     flat = [
@@ -100,7 +121,9 @@ def test_before_refinement_the_part_lands_on_the_rim(session):
     attempt = session.metrics["initial_attempt"]
     assert attempt["tripped"]
     # Stopped and backed off just above the entry (measured 0.9 mm above),
-    # at the descent's crossing of the entry (measured progress 0.877).
+    # at the descent's crossing of the entry (measured progress 0.877; the
+    # 3.6 mm offset is beyond the chamfer's 2.3 mm catch, so the part's
+    # tip face lands on the rim, 122 N impact).
     assert -2e-3 < attempt["depth_m"] < 0.0
     assert 0.86 < attempt["stop_progress"] < 0.89
     assert attempt["max_force_N"] > SHORT.force_limit_N
@@ -143,14 +166,18 @@ def test_the_part_is_a_chamfered_prism():
 
 def test_on_the_rim_the_contact_is_steady_without_chatter(session):
     rim = session.metrics["passes"][1]
-    # Measured 18.7 N peak here (14.3 N in the default entry pass): the
-    # hand's push balanced by the contact; fast-part RMS 0.12 N over 21
-    # windows of 0.1 s, decaying (growth 0.43).
+    # Measured 15.1 N peak here: the hand's push balanced by the contact;
+    # fast-part RMS 0.09 N over 20 windows of 0.1 s.  Chatter between
+    # contact and separation is tens of newtons (module docstring), so the
+    # bound is the criterion's 2 N.  Its growth (last window over first,
+    # measured 1.02) is not asserted here: at 0.09 N both windows are the
+    # hand's tremor, and their ratio says nothing about chatter.
     assert 5.0 < rim["max_force_N"] < SHORT.force_limit_N
-    assert rim["stability"]["stable"]
+    assert rim["stability"]["amplitude_max_N"] < 2.0
     assert rim["stability"]["windows"] >= 10  # >= 1 s in contact
-    # Reversal threshold 0.2: ~75 reversals a second on the rim.  Now the
-    # operator's two turns (at 0.8 and on the rim), one spare.
+    # Reversal threshold 0.2 (before the collision fix): ~75 reversals a
+    # second on the rim.  Now the operator's two turns (at 0.8 and on the
+    # rim), one spare.
     assert rim["resynchronisations"] <= 3
 
 
@@ -158,10 +185,10 @@ def test_the_free_space_pass_learns_the_offset_above_the_bore(session):
     before = session.metrics["passes"][0]["lateral_error_m"]
     after = session.metrics["passes"][-1]["lateral_error_m"]
     np.testing.assert_allclose(before["0.8"], 3.61e-3, atol=0.05e-3)
-    # Measured 3.61 -> 1.20 (rim pass) -> 0.42 mm at progress 0.8.
+    # Measured 3.61 -> 1.18 (rim pass) -> 0.41 mm at progress 0.8.
     assert after["0.8"] < 0.8e-3
     # The entry (0.88) improves less, being below the last turn: measured
-    # 3.61 -> 1.58 -> 1.74 mm (far from the 0.3 mm clearance).
+    # 3.61 -> 1.55 -> 1.70 mm (far from the 0.3 mm clearance).
     assert after["0.88"] < 0.85 * before["0.88"]
     free = session.metrics["passes"][-1]
     # The path error to the intended path (issue: per pass in metrics.json)

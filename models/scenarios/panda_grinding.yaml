@@ -19,15 +19,18 @@ panda-grinding:
   shoe_position: [0.55, 0.0, 0.05]  # [m]
   shoe_yaw_deg: 90.0             # about the world's z [deg]
   contact_stiffness: 100000.0    # point contact of the shoe [N/m]
-  # Operator pass plan: each pass a list of legs [to, speed]: the hand goes
-  # to progress `to` in [0, 1] at `speed` progress/s (> 0), from progress 0.
+  # Operator pass plan: each pass a list of legs [to, speed] or [to, speed,
+  # dwell]: the hand goes to progress `to` in [0, 1] at `speed` progress/s
+  # (> 0), from progress 0, and presses there for `dwell` s (>= 0).
   passes:
-  - [[0.97, 0.15], [0.03, 0.15]]
-  - [[0.97, 0.15], [0.03, 0.15]]
+  - [[1.0, 0.15, 3.0], [0.0, 0.15, 3.0]]
+  - [[1.0, 0.15, 3.0], [0.0, 0.15, 3.0]]
   # Velocity pass (K_l = 0): [progress, speed] knots of the operator's pace
   # [progress/s]; [] skips the pass.
   velocity_profile: [[0.0, 0.15], [0.5, 0.25], [1.0, 0.15]]
-  learning_fraction: 0.25        # kappa, fraction absorbed per update, [0, 1]
+  learning_fraction: 0.15        # kappa, fraction absorbed per update, [0, 1]
+  regressor: filtered            # kernel, filtered or augmented
+  gamma: 1.0                     # P reset value (> 0)
   fs_min_speed: 0.03             # Frenet-Serret frame holds below this [m/s]
   displacement: d_double_prime   # d (eq 21) or d_double_prime (eq 24)
   # The learner sees the pressing depth (false: the paper's learner).
