@@ -568,34 +568,12 @@ def dual_lwr_poles_replay_html(
 
 
 def _add_ur10_scene(builder, scenario):
-    """The ``ur10-assembly`` station's plant and SceneGraph (finalized): the
-    UR10, the peg with the actuator part, the displaced housing; the
-    plant that :func:`~kinrefine.diagrams.ur10_assembly.make_ur10_station`
-    builds, without its collision filter (drawing needs none)."""
-    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    """The ``ur10-assembly`` station's plant and SceneGraph
+    (:func:`~kinrefine.diagrams.ur10_assembly.add_ur10_scene`)."""
+    from kinrefine.diagrams.ur10_assembly import add_ur10_scene
 
-    from kinrefine.diagrams import ur10_assembly
-    from kinrefine.models.environments import add_actuator_housing
-    from kinrefine.models.tools import add_tool
-    from kinrefine.models.ur10 import add_ur10
-
-    plant, scene_graph = AddMultibodyPlantSceneGraph(
-        builder, time_step=ur10_assembly.TIME_STEP
-    )
-    robot = add_ur10(plant)
-    tool = add_tool(
-        plant, robot, "peg", point_contact_stiffness=scenario.contact_stiffness
-    )
-    ur10_assembly.add_actuator_part(plant, tool, scenario)
-    add_actuator_housing(
-        plant,
-        X_WH=ur10_assembly.housing_pose(scenario),
-        clearance=scenario.clearance_m,
-        depth=scenario.bore_depth_m,
-        stiffness=scenario.contact_stiffness,
-    )
-    plant.Finalize()
-    return plant, scene_graph, robot.model_instance
+    scene = add_ur10_scene(builder, scenario)
+    return scene["plant"], scene["scene_graph"], scene["robot"].model_instance
 
 
 UR10_CAMERA_OFFSET = (0.3, 0.1, 0.15)

@@ -7,9 +7,10 @@ plots run end to end without chatter.  Since the part really collides
 with the housing (before, the peg's box did; "Findings", first item) the
 chamfer catches the part: the guided passes bring the path to 0.2-0.3 mm
 of the bore's axis at the entry (inside the 0.3 mm clearance) and the
-replay enters the bore, 3-12 mm deep, but the bore below the entry is
-still 1-3.5 mm off, so the replay jams there and trips the 30 N guard
-(31.9-33.6 N; see "Findings").
+replay enters the bore, 3-16 mm deep, but the bore below the entry is
+still 0.6-3.5 mm off, so the replay jams there and trips the 30 N guard
+(31.9-36.2 N; see "Findings", "Bore passes").  No guided plan measured
+reaches the bore below ~12 mm (progress 0.91): see "Findings".
 
 The station (:func:`make_ur10_station`): a MultibodyPlant (1 ms) and
 SceneGraph with the UR10 (:func:`~kinrefine.models.ur10.add_ur10`) under
@@ -193,11 +194,72 @@ runs was the session loop of :func:`run_ur10_assembly`):
   0.2-0.4 -> 0.85-1.21 mm and the replay landed on the rim (depth 0,
   119-127 N).  Teaching 0.9-1.0 needs the phase to run through the bore
   with nu > 0 without re-teaching the entry; not found.
+* **Bore passes** (measured after the defaults' entry pass, on a
+  continuation harness: a fresh station whose initial policy is the
+  default session's refined one, the intended path still made from the
+  original policy, the attempt then being the default replay; one extra
+  pass, then the replay; not a code path of this module).  The default
+  session itself reproduced the numbers above (0.88 / 0.9 / 0.95 / 1.0: 0.18 /
+  0.88 / 3.34 / 3.55 mm, replay 11.5 mm, 33.6 N; 105 s simulated in 116
+  s).  Lateral error [mm] at progress 0.88 / 0.9 / 0.95 after the extra
+  pass, replay depth and peak:
+
+  - legs 0.93, 0.89, 0.96, 0.9, 1.0 (dwell 3 s), push_gain 300, the
+    contact gain not following nu, contact_learns_orientation off: the
+    part stalls at progress 0.894-0.911 (28-85 N); the turns inside the
+    bore never happen (a lead of 0.005 pushes 1.5 N, far inside the 17.7
+    N reversal band); with the phase nearly at rest the learner winds up:
+    10.2 / 8.8 / 0.41, the replay on the rim (157 N).
+  - the same with the kernel regressor (eq 25 as written; legs from 0.8
+    toward 0.95, 0.97, 1.0): every approach stalls at 0.90 (37-73 N);
+    1.66 / 0.49 / 2.49 (0.85: 3.19), replay on the rim (92 N).
+  - filtered regressor (those legs), the contact gain times min(|nu|,
+    1), push_gain 500: the entry is kept, but in the bore nu is ~0.02
+    and nothing is learned: 0.05 / 0.82 / 3.51, replay 13.4 mm, 34.6 N.
+  - the contact gain times min(|nu| / 0.1, 1) (a patched
+    scheduled_gain, no option of the scenario; the same legs): 0.75 / 0.16
+    / 3.10; the replay trips on the chamfer (0.7 mm deep, 125 N).  So an
+    entry error of 0.75 mm, well inside the chamfer's 2.3 mm capture,
+    already fails: the replay meets the chamfer at ~0.1 m/s and the impact
+    passes 30 N.  The replay needs the entry inside the clearance, not
+    inside the capture.  Entry approaches after it with that gain and
+    push_gain 500 park on the chamfer at 0.881 with nu = 0 at 57 N for 60
+    s.
+  - then the default entry approaches (four toward 0.95, push_gain 200,
+    the default gains): 0.36 / 0.60 / 3.67, replay 16.4 mm (the deepest
+    measured), 35.9 N, fast-part RMS 2.11 N.  Another such bore pass and
+    entry pass: 0.61 / 0.34 / 3.36 (replay on the rim, 137 N), then 0.69
+    / 0.11 / 3.18 (rim, 142 N): alternating does not converge, the entry
+    drifts and the bore at 0.95 hardly moves.
+  - reversal_threshold 0.2 (a 6.7 N band; first measured after the fix),
+    the gain times min(|nu| / 0.1, 1), push_gain 300, legs 0.93, 0.895,
+    0.95, 0.9, 0.97, 0.9, 1.0: the turns still do not happen in the bore
+    (the robot, stalled, is within the tolerance of each turn when its leg
+    begins; progress 0.883 -> 0.905 monotonically); 0.13 / 0.58 / 3.27,
+    replay 15.0 mm, 36.2 N.  With min(|nu| / 0.03, 1), push_gain 500, two
+    legs toward 1.0: the first reaches 0.915 (110 N, the deepest guided),
+    the second parks on the chamfer at 0.879 with nu = 0 at 46 N for 50 s;
+    replay on the rim (146 N).
+  - alpha_z 96 instead of 48 (the transformation system's lag halved;
+    defaults otherwise): 0.32 / 1.01 / 3.48, replay 9.2 mm, 33.8 N.
+
+  No guided pass got the part below progress 0.915 (~17 mm); the error
+  at 0.95-1.0 (26-30 mm deep) stays the housing's offset.  The loop that
+  blocks it: in the bore the phase advances only when the hand's push
+  beats the wall's friction (mu 0.3; 60-110 N of contact force), which falls
+  only when the policy's lateral pose is corrected, and a learned
+  correction reaches the pose only as the phase advances (scaled time,
+  "In contact the stiff robot cannot learn with the phase at rest"):
+  learning at the stalled phase either winds up (full gain) or is nil
+  (gain following nu), and the end pose cannot be pressed on because
+  the part never gets there.  A scheduled gain helps only in between (a
+  few mm of replay depth per bore pass at best); what is missing is a
+  correction that acts on the pose at once (not in the paper's method).
 * Not tried after the fix: a minimum interval between reversals and k1
-  scheduled lower in contact.  Both act on chatter of the tangential loop,
-  and with the fix no plan above chattered (0-1 reversals per 1.5 s, the
-  operator's turns; fast-part RMS <= 1.8 N); k1 does not change the force
-  balance of (1).
+  scheduled lower in contact (reversal_threshold 0.2: "Bore passes").
+  Both act on chatter of the tangential loop, and with the fix no plan
+  above chattered (0-1 reversals per 1.5 s, the operator's turns;
+  fast-part RMS <= 1.8 N); k1 does not change the force balance of (1).
 * Nine approaches to 0.9 instead of four (before the fix): entry error
   0.53 mm (0.85: 0.11, 0.87: 0.29, 0.9: 1.45 mm), still falling about
   geometrically; 16.5 N peak, stable (228 windows), 19 reversals in 97.6
@@ -598,24 +660,15 @@ def peg_geometries(plant, tool, part) -> GeometrySet:
     return GeometrySet([i for i in ids if i != part])
 
 
-def make_ur10_station(
-    dmp: CartesianDmp,
-    scenario: Ur10AssemblyScenario,
-    *,
-    K_l=None,
-    target_for: CartesianDmp | None = None,
-) -> Ur10Station:
-    """Build the UR10 assembly station around ``dmp``.
+def add_ur10_scene(builder, scenario: Ur10AssemblyScenario) -> dict:
+    """The station's plant (1 ms) and SceneGraph in ``builder``, finalized:
+    the UR10, the peg with the actuator part, the displaced housing, and
+    the filter that keeps the peg's box out of the housing (only the part
+    touches it).  Also what the replay draws.
 
-    Args:
-        dmp: the policy the stack runs and refines.
-        scenario: the session's parameters.
-        K_l: the learner's gain (6,); default :func:`learning_gain`.
-        target_for: the policy the intended path is made from (the
-            original one; default ``dmp``).
+    Returns {"plant", "scene_graph", "robot", "tool", "part", "housing",
+    "X_WH"}.
     """
-    original = dmp if target_for is None else target_for
-    builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=TIME_STEP)
     robot = add_ur10(plant)
     tool = add_tool(
@@ -637,6 +690,37 @@ def make_ur10_station(
             GeometrySet(list(housing.collision_geometry_ids)),
         )
     )
+    return {
+        "plant": plant,
+        "scene_graph": scene_graph,
+        "robot": robot,
+        "tool": tool,
+        "part": part,
+        "housing": housing,
+        "X_WH": X_WH,
+    }
+
+
+def make_ur10_station(
+    dmp: CartesianDmp,
+    scenario: Ur10AssemblyScenario,
+    *,
+    K_l=None,
+    target_for: CartesianDmp | None = None,
+) -> Ur10Station:
+    """Build the UR10 assembly station around ``dmp``.
+
+    Args:
+        dmp: the policy the stack runs and refines.
+        scenario: the session's parameters.
+        K_l: the learner's gain (6,); default :func:`learning_gain`.
+        target_for: the policy the intended path is made from (the
+            original one; default ``dmp``).
+    """
+    original = dmp if target_for is None else target_for
+    builder = DiagramBuilder()
+    scene = add_ur10_scene(builder, scenario)
+    plant, robot, tool, X_WH = (scene[k] for k in ("plant", "robot", "tool", "X_WH"))
     arm = make_stiff_arm(builder, plant, robot, tool, StiffArmParams())
     target = intended_path(original, scenario)
     K_l = learning_gain(dmp, scenario) if K_l is None else np.asarray(K_l, float)
@@ -727,8 +811,8 @@ def make_ur10_station(
         robot=robot,
         tool=tool,
         arm=arm,
-        housing=housing,
-        part_geometry_id=part,
+        housing=scene["housing"],
+        part_geometry_id=scene["part"],
         stack=stack,
         operator=operator,
         drive=drive,

@@ -43,6 +43,8 @@ import time
 import numpy as np
 from numba import njit
 
+from kinrefine.systems.stack_kernel import quat_log_relative
+
 
 # ------------------------------------------------------------ helpers
 @njit(cache=True)
@@ -54,23 +56,6 @@ def all_finite(a):
     return True
 
 
-@njit(cache=True)
-def quat_log_relative(aw, ax, ay, az, bw, bx, by, bz):
-    """:func:`kinrefine.systems.quaternions.quat_log_relative`, exactly."""
-    rw = aw * bw + ax * bx + ay * by + az * bz
-    rx = -aw * bx + ax * bw - ay * bz + az * by
-    ry = -aw * by + ax * bz + ay * bw - az * bx
-    rz = -aw * bz - ax * by + ay * bx + az * bw
-    if rw < 0.0:
-        rw, rx, ry, rz = -rw, -rx, -ry, -rz
-    norm_r = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if norm_r < 1e-12:
-        return rx, ry, rz
-    scale = math.atan2(norm_r, rw) / norm_r
-    return scale * rx, scale * ry, scale * rz
-
-
-# ---------------------------------------------------- impedance control
 @njit(cache=True)
 def task_inertia(M, J, v, Lambda_inv, V_WE):
     """Lambda^-1 = J M^-1 J^T and V_WE = J v (FsImpedanceController).
