@@ -12,7 +12,7 @@ Frenet-Serret triad are drawn as for the point scenario.  The arm is drawn
 with its collision meshes (``light_robot``): the Panda's visual COLLADA
 meshes would put 13.6 MB into every page, the STL collision meshes (as
 OBJ) 0.3 MB.  Measured on the default sessions: ``panda-pih`` 3.4 MB at 5
-fps and 4.5 MB at 15 fps, ``panda-grinding`` 3.2 and 4.0 MB (about 2.3 kB
+fps and 4.5 MB at 15 fps, ``panda-grinding`` 3.2 and 4.3 MB (about 2.3 kB
 a frame over the 2.5 MB of viewer and scene); at 15 fps ``ur10-assembly``
 5.5 MB (1589 frames) and ``dual-lwr-poles`` 3.5 MB (370; the LWR 4 is drawn
 from primitives, recoloured: :func:`recolour_bodies`); building a page
