@@ -127,81 +127,8 @@ class ProgressReporter:
         self.close()
 
 
-def expected_plan_durations(plan, turn_pause: float, start: float = 0.0):
-    """The hand's own time for each leg of an operator's plan [s] (an estimate).
-
-    As :func:`~kinrefine.diagrams.point_refinement.expected_leg_durations`
-    for any list of :class:`~kinrefine.systems.human_operator.Leg`: the
-    distance over the hand's pace (or its speed profile) from where the
-    previous leg ended (``start`` for the first), the leg's dwell, and the
-    turn pause before every leg after the first.  The robot lags the hand,
-    so a session takes somewhat longer; for a progress line's ETA only.
-    """
-    import numpy as np
-
-    durations, at = [], float(start)
-    for index, leg in enumerate(plan):
-        if leg.speed_profile:
-            knots = np.asarray(leg.speed_profile, dtype=float)
-            grid = np.linspace(min(at, leg.to), max(at, leg.to), 201)
-            slowness = 1.0 / np.interp(grid, knots[:, 0], knots[:, 1])
-            travel = float(np.sum(np.diff(grid) * (slowness[1:] + slowness[:-1])) / 2)
-        else:
-            travel = abs(leg.to - at) / leg.speed
-        pause = turn_pause if index > 0 else 0.0
-        durations.append(travel + float(leg.dwell) + pause)
-        at = leg.to
-    return np.asarray(durations, dtype=float)
-
-
-class LegProgress:
-    """Reports a guided session from the operator's current leg.
-
-    ``watch(sim_time, leg)`` calls ``progress(sim_time, fraction)`` and
-    returns ``leg``, so it wraps the ``current_leg`` callable of
-    :func:`~kinrefine.diagrams.pass_plan.run_pass_plan`: the fraction is
-    the legs done plus the time spent in the current one (capped at 95 % of
-    its estimate) over the whole plan's estimate
-    (:func:`expected_plan_durations`), as the point runner computes it.
-    With ``progress`` None it only returns the leg.
-
-    Args:
-        progress: the callback, e.g. a :class:`ProgressReporter`, or None.
-        plan: the operator's legs (``HumanOperator.plan``).
-        turn_pause: the hand's pause at a turn [s] (``OperatorParams``).
-        start: the progress where the hand takes hold.
-        start_time: the simulated time when the session starts [s].
-    """
-
-    def __init__(self, progress, plan, turn_pause, *, start=0.0, start_time=0.0):
-        self._progress = progress
-        self._expected = expected_plan_durations(plan, turn_pause, start)
-        self._done = [0.0]
-        for duration in self._expected:
-            self._done.append(self._done[-1] + float(duration))
-        self._leg, self._leg_started = 0, float(start_time)
-
-    def __call__(self, sim_time: float, leg: int) -> int:
-        if leg != self._leg:
-            self._leg, self._leg_started = leg, sim_time
-        total = self._done[-1]
-        if self._progress is not None:
-            current = len(self._expected) if leg < 0 else leg
-            within = 0.0
-            if current < len(self._expected):
-                # A leg that overruns its estimate stays just short of done.
-                within = min(
-                    sim_time - self._leg_started, 0.95 * self._expected[current]
-                )
-            fraction = (self._done[current] + within) / total if total > 0 else None
-            self._progress(sim_time, fraction)
-        return leg
-
-
 __all__ = [
-    "LegProgress",
     "ProgressReporter",
-    "expected_plan_durations",
     "format_duration",
     "format_progress",
     "progress_wanted",

@@ -257,7 +257,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from kinrefine.diagrams.pass_plan import run_pass_plan
+from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
 from kinrefine.diagrams.scenario_files import (
     check_choice,
@@ -1134,11 +1134,9 @@ def run_dual_lwr_poles(
         quick: run ``quick_passes`` instead of ``passes`` (tests, CI).
         progress: if given, called every 50 ms of simulated session with the
             simulated time [s] and the estimated fraction of the session
-            done (:class:`~kinrefine.analysis.progress.LegProgress`), e.g. a
+            done (:class:`~kinrefine.diagrams.pass_plan.LegProgress`), e.g. a
             :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
-    from kinrefine.analysis.progress import LegProgress
-
     scenario = DualLwrPolesScenario() if scenario is None else scenario
     wall_start = time.perf_counter()
     passes = scenario.quick_passes if quick else scenario.passes

@@ -169,7 +169,7 @@ from pydrake.systems.primitives import (
 )
 from scipy.ndimage import median_filter
 
-from kinrefine.diagrams.pass_plan import run_pass_plan
+from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
 from kinrefine.diagrams.point_refinement import (
     _speed_profile_from_logs,
     policy_error,
@@ -781,11 +781,9 @@ def run_panda_grinding(
             (the demonstration's own force; metrics ``first_shoe_replay``).
         progress: if given, called every 50 ms of simulated session with
             the simulated time [s] and the estimated fraction of the guided
-            session done (:class:`~kinrefine.analysis.progress.LegProgress`),
+            session done (:class:`~kinrefine.diagrams.pass_plan.LegProgress`),
             e.g. a :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
-    from kinrefine.analysis.progress import LegProgress
-
     scenario = PandaGrindingScenario() if scenario is None else scenario
     dmp = fit_policy(scenario)
     replay_logs = {}

@@ -203,7 +203,7 @@ from pydrake.multibody.tree import FixedOffsetFrame
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from kinrefine.diagrams.pass_plan import run_pass_plan
+from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
 from kinrefine.diagrams.point_refinement import (
     _speed_profile_from_logs,
     policy_error,
@@ -747,11 +747,9 @@ def run_panda_pih(
 
     ``progress``, if given, is called every 50 ms of simulated session with
     the simulated time [s] and the estimated fraction of the guided session
-    done (:class:`~kinrefine.analysis.progress.LegProgress`), e.g. a
+    done (:class:`~kinrefine.diagrams.pass_plan.LegProgress`), e.g. a
     :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
-    from kinrefine.analysis.progress import LegProgress
-
     scenario = PandaPihScenario() if scenario is None else scenario
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)

@@ -55,7 +55,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from kinrefine.analysis.metrics import forward_reverse_consistency
-from kinrefine.diagrams.pass_plan import run_pass_plan
+from kinrefine.diagrams.pass_plan import (
+    LegProgress,
+    expected_plan_durations,
+    run_pass_plan,
+)
 from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.systems.batch_regression import batch_refinement
 from kinrefine.systems.cdmp import CartesianDmp
@@ -710,7 +714,7 @@ def run_point_refinement(
     ``fused`` and ``backend`` as in :func:`make_point_diagram`.  ``progress``,
     if given, is called every 50 ms of simulated time with the simulated time
     [s] and the estimated fraction of the session done (from the operator's
-    leg plan, :func:`expected_leg_durations`), e.g. an
+    leg plan, :class:`~kinrefine.diagrams.pass_plan.LegProgress`), e.g. an
     :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
     demo = peg_in_hole_approach()
@@ -733,25 +737,17 @@ def run_point_refinement(
 
     snapshots = [{"time": 0.0, "policy": dmp}]
     wall_start = time.perf_counter()
-    expected = expected_leg_durations(scenario)
-    expected_done = np.concatenate(([0.0], np.cumsum(expected)))
-    watch = {"leg": 0, "leg_started": 0.0, "velocity_pass_started": None}
+    leg_progress = LegProgress(
+        progress, handles.operator.plan, scenario.operator.turn_pause
+    )
+    watch = {"velocity_pass_started": None}
 
     def now():
         return simulator.get_context().get_time()
 
     def current_leg():
         leg = int(handles.operator.GetOutputPort("leg").Eval(operator_context)[0])
-        if leg != watch["leg"]:
-            watch["leg"], watch["leg_started"] = leg, now()
-        if progress is not None and expected_done[-1] > 0.0:
-            current = len(expected) if leg < 0 else leg
-            within = 0.0
-            if current < len(expected):
-                # A leg that overruns its estimate stays just short of done.
-                within = min(now() - watch["leg_started"], 0.95 * expected[current])
-            progress(now(), (expected_done[current] + within) / expected_done[-1])
-        return leg
+        return leg_progress(now(), leg)
 
     def pass_ended():
         snapshots.append(
@@ -832,27 +828,11 @@ def run_point_refinement(
 
 
 def expected_leg_durations(scenario: PointScenario) -> np.ndarray:
-    """The hand's own time for each leg of the session [s] (an estimate).
-
-    Distance over the hand's pace (or its speed profile), plus the turn
-    pause before every leg after the first; the robot lags the hand, so a
-    run takes somewhat longer.  Used for a progress bar's ETA, never for
-    results.
-    """
+    """The hand's own time for each leg of the session [s] (an estimate):
+    :func:`~kinrefine.diagrams.pass_plan.expected_plan_durations` of its
+    legs.  Used for a progress bar's ETA, never for results."""
     legs, _ = _legs(scenario)
-    turn_pause = scenario.operator.turn_pause
-    durations, at = [], 0.0
-    for index, leg in enumerate(legs):
-        if leg.speed_profile:
-            knots = np.asarray(leg.speed_profile, dtype=float)
-            grid = np.linspace(min(at, leg.to), max(at, leg.to), 201)
-            slowness = 1.0 / np.interp(grid, knots[:, 0], knots[:, 1])
-            travel = float(np.sum(np.diff(grid) * (slowness[1:] + slowness[:-1])) / 2)
-        else:
-            travel = abs(leg.to - at) / leg.speed
-        durations.append(travel + (turn_pause if index > 0 else 0.0))
-        at = leg.to
-    return np.asarray(durations)
+    return expected_plan_durations(legs, scenario.operator.turn_pause)
 
 
 def batch_baseline(

@@ -301,7 +301,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from kinrefine.diagrams.pass_plan import run_pass_plan
+from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
 from kinrefine.diagrams.scenario_files import (
     check_integer,
@@ -935,11 +935,9 @@ def run_ur10_assembly(
 
     ``progress``, if given, is called every 50 ms of simulated session with
     the simulated time [s] and the estimated fraction of the guided session
-    done (:class:`~kinrefine.analysis.progress.LegProgress`), e.g. a
+    done (:class:`~kinrefine.diagrams.pass_plan.LegProgress`), e.g. a
     :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
-    from kinrefine.analysis.progress import LegProgress
-
     scenario = Ur10AssemblyScenario() if scenario is None else scenario
     demo = assembly_demonstration(scenario)
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)

@@ -66,11 +66,15 @@ def test_disabled_reporter_writes_nothing():
 
 def test_expected_leg_durations_of_the_default_plan():
     # Legs 0.6, 0.3, 1.0, 0.0, 1.0 at 0.15 /s, then back to 0 at 0.2 /s and
-    # the velocity pass; a 0.5 s pause before every leg but the first.
-    dut = expected_leg_durations(PointScenario())
+    # the velocity pass; a 0.5 s pause before every leg but the first, and
+    # the 3 s press (end_dwell_s) at the legs that end at 0 or 1.
+    scenario = PointScenario()
+    dut = expected_leg_durations(scenario)
     travel = np.array([0.6, 0.3, 0.7, 1.0, 1.0]) / 0.15
     pauses = np.array([0.0, 0.5, 0.5, 0.5, 0.5])
-    np.testing.assert_allclose(dut[:5], travel + pauses)
+    dwells = np.array([0.0, 0.0, 1.0, 1.0, 1.0]) * scenario.end_dwell_s
+    assert scenario.end_dwell_s == 3.0
+    np.testing.assert_allclose(dut[:5], travel + pauses + dwells)
     np.testing.assert_allclose(dut[5], 1.0 / 0.2 + 0.5)
     # 1 / pace integrated over the piecewise-linear profile 0.1 -> 0.25 -> 0.1:
     # 2 x 0.5 ln(2.5) / 0.15; 201 trapezoids agree to 1e-4.
@@ -78,7 +82,7 @@ def test_expected_leg_durations_of_the_default_plan():
 
 
 def test_plan_durations_count_the_start_dwell_and_speed_profile():
-    from kinrefine.analysis.progress import expected_plan_durations
+    from kinrefine.diagrams.pass_plan import expected_plan_durations
     from kinrefine.systems.human_operator import Leg
 
     plan = [
@@ -93,7 +97,7 @@ def test_plan_durations_count_the_start_dwell_and_speed_profile():
 
 
 def test_leg_progress_reports_rising_fractions_and_returns_the_leg():
-    from kinrefine.analysis.progress import LegProgress
+    from kinrefine.diagrams.pass_plan import LegProgress
     from kinrefine.systems.human_operator import Leg
 
     calls = []
