@@ -169,7 +169,7 @@ from pydrake.systems.primitives import (
 )
 from scipy.ndimage import median_filter
 
-from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
+from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes, run_pass_plan
 from kinrefine.diagrams.point_refinement import (
     _speed_profile_from_logs,
     policy_error,
@@ -453,11 +453,7 @@ def fit_policy(scenario: PandaGrindingScenario) -> CartesianDmp:
 def _legs(scenario: PandaGrindingScenario, with_operator: bool):
     legs, pass_of_leg = [], []
     if with_operator:
-        for index, legs_of_pass in enumerate(scenario.passes):
-            for to, speed, *dwell in legs_of_pass:
-                dwell = float(dwell[0]) if dwell else 0.0
-                legs.append(Leg(to=float(to), speed=float(speed), dwell=dwell))
-                pass_of_leg.append(index)
+        legs, pass_of_leg = legs_of_passes(scenario.passes)
         if scenario.velocity_profile:
             knots = [[float(a), float(b)] for a, b in scenario.velocity_profile]
             # Back to the start first (a no-op after a pass that ends there).

@@ -15,8 +15,26 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from kinrefine.systems.human_operator import Leg
+
 CHUNK_S = 0.05
 """How often the leg is checked [s]: fine against a leg's seconds."""
+
+
+def legs_of_passes(passes) -> tuple[list[Leg], list[int]]:
+    """The operator's legs of a pass plan and each leg's pass index.
+
+    ``passes``: each pass a list of legs [to, speed] or [to, speed, dwell]
+    (progress, progress/s, s; checked by
+    :func:`~kinrefine.diagrams.scenario_files.check_passes`).
+    """
+    legs, pass_of_leg = [], []
+    for index, legs_of_pass in enumerate(passes):
+        for to, speed, *dwell in legs_of_pass:
+            dwell = float(dwell[0]) if dwell else 0.0
+            legs.append(Leg(to=float(to), speed=float(speed), dwell=dwell))
+            pass_of_leg.append(index)
+    return legs, pass_of_leg
 
 
 def passes_ended(pass_of_leg: Sequence[int], previous_leg: int, leg: int) -> int:

@@ -301,7 +301,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
+from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes, run_pass_plan
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
 from kinrefine.diagrams.scenario_files import (
     check_integer,
@@ -525,12 +525,7 @@ def intended_path(dmp: CartesianDmp, scenario: Ur10AssemblyScenario) -> TargetPa
 
 
 def _legs(scenario: Ur10AssemblyScenario):
-    legs, pass_of_leg = [], []
-    for index, legs_of_pass in enumerate(scenario.passes):
-        for to, speed, *dwell in legs_of_pass:
-            dwell = float(dwell[0]) if dwell else 0.0
-            legs.append(Leg(to=float(to), speed=float(speed), dwell=dwell))
-            pass_of_leg.append(index)
+    legs, pass_of_leg = legs_of_passes(scenario.passes)
     if not legs:
         # An operator who never takes hold (the replay station).
         legs.append(Leg(to=1.0, speed=0.2))

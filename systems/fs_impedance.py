@@ -669,27 +669,17 @@ def FsImpedanceController_(T):
                 Lambda_inv = np.empty((6, 6))
                 V_WE = np.empty(6)
                 station_kernels.task_inertia(M, J, v, Lambda_inv, V_WE)
-                return ArmKinematics(
-                    tau_g=tau_g,
-                    M=M,
-                    Cv=Cv,
-                    v=v,
-                    J=J,
-                    Jdot_v=Jdot_v,
-                    p_WE=X_WE.translation(),
-                    quaternion_WE=X_WE.rotation().ToQuaternion().wxyz(),
-                    V_WE=V_WE,
-                    Lambda_inv=Lambda_inv,
-                )
-            if T is float:
+            elif T is float:
                 # M^-1 J^T by a Cholesky solve (M is symmetric positive
                 # definite): cheaper and more accurate than an inverse.
                 _, M_inv_JT, info = dposv(M, J.T)
                 # A broken model's M (not positive definite) gives no task
                 # inertia: NaN, which the law turns into the safe hold.
                 Lambda_inv = J.dot(M_inv_JT) if info == 0 else np.full((6, 6), np.nan)
+                V_WE = J.dot(v)
             else:
                 Lambda_inv = J @ inv(M) @ J.T
+                V_WE = J.dot(v)
             return ArmKinematics(
                 tau_g=tau_g,
                 M=M,
@@ -699,7 +689,7 @@ def FsImpedanceController_(T):
                 Jdot_v=Jdot_v,
                 p_WE=X_WE.translation(),
                 quaternion_WE=X_WE.rotation().ToQuaternion().wxyz(),
-                V_WE=J.dot(v),
+                V_WE=V_WE,
                 Lambda_inv=Lambda_inv,
             )
 

@@ -255,7 +255,11 @@ class WristForceTorqueSensor(LeafSystem):
         )
 
     def _sample_noise(self, count):
-        """The noise of sample ``count`` (see :meth:`_update`)."""
+        """The noise of sample ``count``: a counter-based generator, so the
+        noise of sample k depends only on (seed, k) and runs are
+        reproducible whatever else is simulated.  Setting the counter of one
+        Philox gives the numbers of a new Philox(key=seed, counter=k) at a
+        quarter of its cost."""
         self._philox.state = {
             "bit_generator": "Philox",
             "state": {
@@ -282,22 +286,7 @@ class WristForceTorqueSensor(LeafSystem):
             -c + b for c, b in zip(reaction.get_coeffs().tolist(), self._bias_floats)
         ]
         if self._has_noise:
-            # A counter-based generator: the noise of sample k depends only on
-            # (seed, k), so runs are reproducible whatever else is simulated.
-            # Setting the counter of one Philox gives the numbers of a new
-            # Philox(key=seed, counter=k) at a quarter of its cost.
-            self._philox.state = {
-                "bit_generator": "Philox",
-                "state": {
-                    "counter": np.array((int(count), 0, 0, 0), dtype=np.uint64),
-                    "key": self._philox_key,
-                },
-                "buffer": np.zeros(4, dtype=np.uint64),
-                "buffer_pos": 4,
-                "has_uint32": 0,
-                "uinteger": 0,
-            }
-            noise = (self._noise_std * self._noise.standard_normal(6)).tolist()
+            noise = self._sample_noise(count).tolist()
             sample = [s + n for s, n in zip(sample, noise)]
         weight = _NO_WEIGHT
         if self._poses is not None:

@@ -272,19 +272,11 @@ def impedance_law(
 
 @njit(cache=True)
 def rotation_vector_error(dw, dx, dy, dz, ew, ex, ey, ez):
-    """:func:`kinrefine.systems.fs_impedance.rotation_vector_error`, floats."""
-    w = dw * ew + dx * ex + dy * ey + dz * ez
-    x = -dw * ex + dx * ew - dy * ez + dz * ey
-    y = -dw * ey + dx * ez + dy * ew - dz * ex
-    z = -dw * ez - dx * ey + dy * ex + dz * ew
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    norm_sq = x * x + y * y + z * z
-    if norm_sq < 1e-12 * 1e-12:
-        return 2.0 * x, 2.0 * y, 2.0 * z
-    norm_u = math.sqrt(norm_sq)
-    scale = 2.0 * math.atan2(norm_u, w) / norm_u
-    return scale * x, scale * y, scale * z
+    """:func:`kinrefine.systems.fs_impedance.rotation_vector_error`, floats:
+    2 log(q_WD conj(q_WE)) (doubling is exact, so this is bit for bit the
+    reference's formula)."""
+    x, y, z = quat_log_relative(dw, dx, dy, dz, ew, ex, ey, ez)
+    return 2.0 * x, 2.0 * y, 2.0 * z
 
 
 # ------------------------------------------------------- human operator
