@@ -481,6 +481,13 @@ def run_benchmark(num_kernels: int = 50, repeats: int = 5, quick: bool = False) 
     report["ours"]["panda_realtime"] = panda_realtime_factors(
         repeats=1 if quick else 3, compare_python=not quick
     )
+    from kinrefine.analysis.tick_breakdown import scenario_tick_breakdowns
+
+    report["ours"]["tick_breakdown"] = (
+        scenario_tick_breakdowns(chunks=2, chunk_s=0.1)
+        if quick
+        else scenario_tick_breakdowns()
+    )
     try:
         import movement_primitives  # noqa: F401
     except ImportError:
@@ -596,6 +603,9 @@ def format_report(report: dict) -> str:
         f"(station / floor wall time {panda['station_over_floor_wall']:.1f}, "
         f"guided {panda['guided_over_floor_wall']:.1f})"
     )
+    from kinrefine.analysis.tick_breakdown import format_tick_breakdowns
+
+    lines += format_tick_breakdowns(ours["tick_breakdown"])
     lines.append("  reproduction error on the demonstration (RMS / max):")
     rows = [("kinrefine", ours["reproduction"])]
     if peer["available"]:

@@ -65,63 +65,58 @@ move by ~20 % between runs):
 ================  ======  ===========  =======  =========  =======  ======  ====
 scenario          tick    station RTF  us/tick  floor RTF  us/tick  ratio   5x
 ================  ======  ===========  =======  =========  =======  ======  ====
-panda-pih         1 ms    3.32         302      24.3       41.2     7.3     fail
-panda-grinding    1 ms    1.97         509      12.2       81.9     6.2     fail
-ur10-assembly     1 ms    1.40         713      19.6       50.9     14.0    -
-dual-lwr-poles    0.5 ms  0.46         1087     7.81       64.0     17.0    -
+panda-pih         1 ms    3.69         271      27.2       36.7     7.4     fail
+panda-grinding    1 ms    2.20         456      12.4       80.8     5.6     fail
+ur10-assembly     1 ms    1.45         690      20.5       48.8     14.1    -
+dual-lwr-poles    0.5 ms  0.48         1046     7.86       63.6     16.4    -
 ================  ======  ===========  =======  =========  =======  ======  ====
 
 (RTF: realtime factor, wall, best run; us/tick: CPU; ratio: station /
-floor, wall.)  The ``panda-pih`` detail of the same run: free motion 3.45x,
-290 us/tick (Python backend 2.03x, 492 us/tick), guided 2.88x, 347 us/tick
-(Python backend 1.77x, 564 us/tick), floor 26.0x, 38.4 us/tick.  The
-whole ``kinrefine bench`` took 1 min 46 s; ``--quick`` (0.5 s windows,
-one run) 11 s, with the same figures within ~10 %.
+floor, wall.)  The ``panda-pih`` detail of the same run: free motion 3.48x,
+287 us/tick (Python backend 1.95x, 512 us/tick), guided 2.79x, 358 us/tick
+(Python backend 1.80x, 556 us/tick), floor 26.7x, 37.4 us/tick.  The
+whole ``kinrefine bench`` took 1 min 40 s; ``--quick`` (0.5 s windows,
+one run) about 15 s, with the same figures within ~10 %.
 
 Where the time goes.  The floors differ by what the plant does, not by
 Python: ``panda-grinding``'s tick costs about twice ``panda-pih``'s
 because its scene is in contact (at the start the drum touches the shoe,
 0.2 N while the floor holds it) where the peg is in free space; the
-contact query and solve make the difference (not profiled further).
-``dual-lwr-poles``'s plant has two arms (64 us a tick) and steps twice
-as often, so its realtime factors are lower again.  Everything above the
-floor is the station's own systems, and in the Panda scenarios almost all
-of it is Python per tick:
+contact query and solve make the difference.  ``dual-lwr-poles``'s plant
+has two arms (64 us a tick) and steps twice as often, so its realtime
+factors are lower again.  Everything above the floor is the station's own
+systems, and in the Panda scenarios almost all of it is Python per tick.
+``kinrefine bench`` measures the split itself
+(:mod:`kinrefine.analysis.tick_breakdown`: the exclusive time of every
+Python callback of the station, timed in a second copy of the station
+interleaved with a plain one); the run above, us per tick (wall):
 
-* ``panda-pih`` (1 ms; free motion ~280-330 us/tick of CPU against the
-  floor's ~38).  Before the compiled kernels, a perf profile by library
-  gave libpython 43 %, libdrake 14.5 %, numpy 9 %, OpenBLAS 8.6 %, libc
-  6.7 %, pybind modules ~10 %: ~70 % of the ~500 us tick was interpreter
-  and numpy-call overhead in the station's LeafSystems, led by the
-  controller's kinematics and impedance law (~120 us), the wrist sensor's
-  update (~50 us), the operator's wrench (evaluated twice a tick: the
-  plant's sampled-port step reads it at the old state, the drive and stack
-  at the new one) and update, the drive and the wrench applier.  Their
-  float arithmetic now runs in numba kernels
-  (:mod:`kinrefine.systems.station_kernels`, loaded from numba's cache in
-  ~0.3 s, compiled in ~12 s on a first run); the same-run comparison of
-  the backends gives free motion 459 -> 289 us/tick, guided 625 -> 377
-  (the run above; an earlier one 607 -> 306 and 711 -> 370).
-  What remains, from micro timings of the parts: the controller's seven
-  plant calls (~20 us) and its law kernel (~10 us), about 30 Python
-  callbacks per tick (Drake output calcs, cache entries and updates, ~2 us
-  each of pybind and framework overhead before any work: the learning
-  stack's seven output slices, the controller's six, the operator's four,
-  ...), ~20 port Evals from Python (~0.7 us each), the list conversions of
-  the plant's reaction forces and body poses for the sensor (~7 us) and of
-  the applier's ExternallyAppliedSpatialForce (~5 us), the learning
-  stack's own tick (~27 us), the eleven loggers, and the plant and
-  SceneGraph themselves.
-* ``panda-grinding`` (1 ms): the same controller, stack, operator, drive
-  and applier as ``panda-pih`` but no wrist sensor; instead
-  :class:`~kinrefine.systems.contact_pressing.ContactForceOnBody`, whose
-  contact-results list is converted in Python and which is evaluated twice
-  a tick (the stack's pressing offset and the guard), the
-  :class:`~kinrefine.systems.contact_pressing.PressingOffset` and a
-  Multiplexer; a cProfile of 1 s (self time, inflated for small
-  functions): the simulator's own C++ and dispatch 41 %, port Evals 8 %,
-  the controller's kinematics 5 % and law 3 %, the gravity forces 2.5 %,
-  the contact force and pressing offset 5 %.
+* ``panda-pih`` (free motion): the plain tick 274, the timed one 301
+  (best chunks); on the chunks' mean, 208 in 26.8 callback calls and 96
+  outside them (the plant and
+  SceneGraph, ~37 by the floor; Drake's event dispatch; the loggers; the
+  C++/Python transitions around each call).  By system: the
+  FsImpedanceController 85 (kinematics 43, of which its seven plant calls
+  take ~20 standalone; the law 31: five Evals of the stack's outputs and
+  the compiled law, ~6 standalone; its four output ports 14), the
+  RefinementStack 43 (its compiled tick 18, its ten output ports 2-4
+  each), the WristForceTorqueSensor 31 (its update 28, ~11 of it the
+  plant's reaction-force and body-pose lists converted to Python), the
+  HumanOperator 25 (its wrench is computed twice a tick: the plant reads
+  it before its step, the drive and the learner after it), the
+  AutonomousDrive 18, the PointWrenchApplier 6.  The same callbacks cost
+  1.5-1.7 times their standalone micro timings in the running station
+  (the plant's step between them evicts their data from the caches).
+* ``panda-grinding`` (grinding): the plain tick 463, timed 500; on the
+  mean, 297 in 27 calls and 214 outside (the floor alone is 81: the contact).
+  The same controller, stack, operator, drive and applier as
+  ``panda-pih`` (each 1.2-1.6 times slower in this station, as its
+  contact solve evicts more), no wrist sensor but the
+  :class:`~kinrefine.systems.contact_pressing.ContactForceOnBody` (33,
+  two calls a tick: the plant's step changes the contact results between
+  the drive's guard and the learner's offset), the
+  :class:`~kinrefine.systems.contact_pressing.PressingOffset` (19) and a
+  Multiplexer.
 * ``ur10-assembly`` (1 ms): the stiff arm is C++ but for its two pose
   adapters and the sensor, yet it adds to the floor the
   DifferentialInverseKinematicsIntegrator's QP at every tick (~50 us of
@@ -141,30 +136,47 @@ of it is Python per tick:
   ~5 %), the stack, the operator and sixteen loggers; port Evals ~50 %
   cumulative.
 
-The 5x target (<= 200 us per 1 ms tick) is not reached by the Panda
-stations' systems alone.  Measured per tick (micro benchmark, a trivial
-LeafSystem): a Python output callback and its Eval cost ~2.5 us, a state
-output port's Eval from Python ~0.8 us, so a Python callback costs ~1.7
-us before any work.  Serving the learning stack's seven state-slice
-outputs (cdmp_state, p_WD, quaternion_WD, V_WD, A_WD, nu, d) from state
-groups of their own that its tick writes (DeclareStateOutputPort) removed
-seven callbacks of the ~27 per tick and saved nothing measurable: 257.2
-against 257.3 us/tick, the two stations in one process, interleaved 0.4 s
-chunks, best of 8, trajectories identical; the tick's seven group copies
-cost what the callbacks did.  So reaching 200 us needs fewer systems, not
-cheaper ports: the operator, drive, sensor and applier (and the
-controller's output side) as one station system, at the price of the
-modular systems' readability and rewiring, as the fused learning stack
-already pays (:mod:`kinrefine.systems.refinement_stack`).  Its upside is
-bounded by the same kind of measurement: the plant, the controller and
-the stack alone (F_T from a constant source, six stack loggers, the
-state and p_WE logged) take 161 us/tick against the full station's 280
-(best of 16 interleaved 0.3 s chunks, one process), so the operator,
-drive, sensor, applier and their loggers cost ~120 us, of which their
-compiled arithmetic and the conversions of the plant's lists keep some
-tens of us in any design: a fused station would land near 200 us in
-free motion, at the target's edge, and the guided and grinding
-stations above it.
+The 5x target (<= 200 us per 1 ms tick) is not reached, and this design
+cannot reach it: of the ~190 us its callbacks take in ``panda-pih``, the
+work proper (the plant calls ~20 us, the compiled kernels ~30) is about a
+quarter; the rest is the cost of a Python callback (a trivial output
+callback and its Eval ~2.5 us in a micro benchmark, 2-5 us each in the
+station, 27 a tick), of the port Evals from Python (~0.7 us each) and of
+numpy and pybind at each system's boundary.  Three measurements bound
+what rearranging the systems can give:
+
+* serving the learning stack's seven state-slice outputs from state
+  groups of their own (DeclareStateOutputPort) removed seven callbacks and
+  saved nothing measurable (257.2 against 257.3 us/tick, interleaved 0.4 s
+  chunks, best of 8, trajectories identical): the tick's seven group
+  copies cost what the callbacks did;
+* the eleven loggers cost ~40 us a tick (all of them against none: 276
+  against 236, best of 24 interleaved 0.1 s chunks), but only through the
+  Python outputs they read after each update (nu, cdmp_state, d and the
+  operator's leg alone, read by nothing else, ~22 us); gathering the ten
+  Python-side signals in one logger through one concatenating system
+  saved nothing (269.7 against 271.5);
+* the plant, the controller and the stack alone (F_T from a constant
+  source, eight loggers) take 161 us/tick against the full station's 280
+  (best of 16 interleaved 0.3 s chunks): the operator, drive, sensor,
+  applier and their loggers cost ~120 us, of which their compiled
+  arithmetic and the plant's list conversions keep some tens of us in any
+  design.
+
+So 200 us needs fewer Python systems, not cheaper ones.  The learning
+stack shows what that buys: the same CDMP, frame, phase, displacement and
+RLS as five modular systems cost ~220 us a tick and as the one fused
+:class:`~kinrefine.systems.refinement_stack.RefinementStack` 21 (``kinrefine
+bench``, (c)).  The station would need the same for the controller,
+operator, drive, sensor and applier: one Python system for the whole
+station, which the bounds above put near 150 us for ``panda-pih`` in free
+motion (5x with a little margin) and, roughly, 200-250 for
+``panda-grinding`` (its contact floor alone is 81, and its contact force
+would still be converted twice a tick): short of the target again.  It
+is not built: it would be a second implementation of six systems'
+composition beside the modular ones (the operator's leg machinery alone
+is some 1400 lines), kept in step by test as the fused learning stack is,
+for a target it would meet in one of the two Panda scenarios.
 """
 
 from __future__ import annotations

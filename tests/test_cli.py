@@ -170,6 +170,21 @@ def test_bench_quick_reports_the_ratio_to_the_peer(tmp_path):
         else:
             assert row["target_realtime_factor"] is None
             assert row["meets_target"] is None
+    # Where the Panda scenarios' ticks go: every station system is timed
+    # (the call counts are the diagram's, not timing), and the split adds up.
+    breakdowns = report["ours"]["tick_breakdown"]
+    assert list(breakdowns) == ["panda-pih", "panda-grinding"]
+    for name, row in breakdowns.items():
+        assert row["window"] == rows[name]["window"]
+        calls = {label: c["calls_per_tick"] for label, c in row["callbacks"].items()}
+        assert calls["FsImpedanceController _calc_kinematics"] == 1.0, name
+        assert calls["RefinementStack update"] == 1.0, name
+        assert sum(row["systems"].values()) == pytest.approx(
+            row["callbacks_us_per_tick"]
+        )
+        assert 0.0 < row["callbacks_us_per_tick"] < row["timed_mean_us_per_tick"]
+    assert "ContactForceOnBody" in breakdowns["panda-grinding"]["systems"]
+    assert "WristForceTorqueSensor" in breakdowns["panda-pih"]["systems"]
 
 
 def test_bench_without_the_peer_says_so(monkeypatch, capsys):
@@ -185,6 +200,8 @@ def test_bench_without_the_peer_says_so(monkeypatch, capsys):
     for name in ("panda-pih", "panda-grinding", "ur10-assembly", "dual-lwr-poles"):
         assert f"    {name} " in out
     assert out.count("5x: ") == 2
+    assert "where the tick goes" in out
+    assert "    panda-grinding: tick " in out
 
 
 def test_console_entry_point_runs():
