@@ -463,13 +463,28 @@ def command_bench(args) -> int:
     from kinrefine.analysis.bench import format_report, run_benchmark, write_report
 
     report = run_benchmark(
-        num_kernels=args.kernels, repeats=args.repeats, quick=args.quick
+        num_kernels=args.kernels,
+        repeats=args.repeats,
+        quick=args.quick,
+        scenario_repeats=args.scenario_repeats,
     )
     print(format_report(report))
     if args.json:
         write_report(args.json, report)
         print(f"wrote {args.json}")
     return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be a whole number, got {text!r}"
+        ) from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
 
 
 def _positive_float(text: str) -> float:
@@ -585,8 +600,18 @@ def build_parser() -> argparse.ArgumentParser:
         "bench", help="per-step cost beside movement_primitives"
     )
     bench.add_argument("--json", default=None, help="also write the report here")
-    bench.add_argument("--kernels", type=int, default=50, help="N for both libraries")
-    bench.add_argument("--repeats", type=int, default=5, help="runs per figure")
+    bench.add_argument(
+        "--kernels", type=_positive_int, default=50, help="N for both libraries"
+    )
+    bench.add_argument(
+        "--repeats", type=_positive_int, default=5, help="runs per step figure"
+    )
+    bench.add_argument(
+        "--scenario-repeats",
+        type=_positive_int,
+        default=3,
+        help="runs per robot scenario window (best of them)",
+    )
     bench.add_argument(
         "--quick", action="store_true", help="one short run each (a smoke test)"
     )

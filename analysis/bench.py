@@ -415,12 +415,29 @@ def _peer_version() -> str | None:
         return None
 
 
-def run_benchmark(num_kernels: int = 50, repeats: int = 5, quick: bool = False) -> dict:
-    """Run every measurement; return the report as a JSON-ready dict."""
+def run_benchmark(
+    num_kernels: int = 50,
+    repeats: int = 5,
+    quick: bool = False,
+    scenario_repeats: int = 3,
+) -> dict:
+    """Run every measurement; return the report as a JSON-ready dict.
+
+    ``repeats``: runs per step figure (their median); ``scenario_repeats``:
+    runs per robot scenario window (their best).  ``quick`` takes one run
+    of each, over shorter rollouts and windows.
+    """
+    for name, value in (
+        ("num_kernels", num_kernels),
+        ("repeats", repeats),
+        ("scenario_repeats", scenario_repeats),
+    ):
+        if not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {value!r}")
     demo = peg_in_hole_approach()
     num_steps = demo.t.shape[0] - 1
     if quick:
-        repeats = 1
+        repeats = scenario_repeats = 1
         num_steps = 500
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=num_kernels)
     report = {
@@ -476,10 +493,10 @@ def run_benchmark(num_kernels: int = 50, repeats: int = 5, quick: bool = False) 
     )
 
     report["ours"]["scenario_realtime"] = scenario_realtime_factors(
-        QUICK_DURATION_S if quick else DURATION_S, repeats=1 if quick else 3
+        QUICK_DURATION_S if quick else DURATION_S, repeats=scenario_repeats
     )
     report["ours"]["panda_realtime"] = panda_realtime_factors(
-        repeats=1 if quick else 3, compare_python=not quick
+        repeats=scenario_repeats, compare_python=not quick
     )
     from kinrefine.analysis.tick_breakdown import scenario_tick_breakdowns
 

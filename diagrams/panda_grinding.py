@@ -120,10 +120,24 @@ Decisions (where the paper and the brief leave a choice):
   stiffened alone, because on this planar path the frame's n and b (from
   p' x p'') swap where the curvature is small against the speed changes
   (seen in the session), and 3000 N/m along b then pressed with 52 N.
+* **Start at rest on the shoe** (:func:`settled_start_configuration`).
+  Every run (the replays and the session) starts with the drum resting on
+  the shoe at the path's start, as a real tool rests on the workpiece
+  before a run: the arm is placed with the face touching the shoe and
+  settles for 0.3 s (policy held, no hand) on a context of its own, and
+  the run starts from there at rest.  Placed just touching, the arm's
+  spring is stretched with no contact force against it (the policy's
+  start lies 19 mm beyond the second shoe along its normal and 4 mm
+  aside): every run opened with the drum dropping into the shoe and
+  slipping for ~60 ms, and each replay's ``max_force_N`` was that
+  transient's (measured on defaults: first shoe 8.1 -> 5.8 N, initial
+  replay 17.9 -> 12.8 N, final replay 15.3 -> 9.8 N, the session's first
+  pass 28.0 -> 21.5 N; the band metrics, over progress 0.1-0.9, and the
+  passes' errors are unchanged).  The session's hand then takes hold at
+  t = 0 and presses its ~8 N onto the resting drum.
 * **Replays** (:func:`replay_policy`): a fresh station, nu_cmd = 1, no
-  operator, the grinder starting with its face on the shoe at the policy's
-  start; the force guard at ``force_limit_N`` (far above the band) only
-  stops a runaway.
+  operator, the grinder at rest on the shoe at the path's start; the force
+  guard at ``force_limit_N`` (far above the band) only stops a runaway.
 
 ``metrics.json`` (:func:`run_panda_grinding`):
 
@@ -665,9 +679,58 @@ def solve_start_configuration(station: GrindingStation, plant_context) -> np.nda
     )
 
 
+START_SETTLE_S = 0.3
+"""How long the arm rests on the shoe before a run starts [s] (:func:`_start`)."""
+
+START_SETTLED_SPEED = 2e-3
+"""The drum's speed [m/s] under which the settled arm counts as at rest: the
+drum creeps along the shoe at ~0.7 mm/s after 0.3 s (the contact's
+regularized friction under the arm's tangential pull), down to 0.1 mm/s
+after 2 s."""
+
+
+def settled_start_configuration(station: GrindingStation) -> np.ndarray:
+    """Joint angles of the arm at rest on the shoe at the path's start.
+
+    The arm starts with the drum's face touching the shoe
+    (:func:`solve_start_configuration`), the policy held (nu_cmd = 0, K_l
+    = 0) and no hand, on a Simulator and context of its own, and rests for
+    :data:`START_SETTLE_S`: the drum settles into the shoe under the arm's
+    spring.
+
+    Raises:
+        RuntimeError: the arm still moves after the settling time.
+    """
+    rest = start_station(station, solve_start_configuration)
+    station.stack.SetGain(rest.stack_context, np.zeros(6))
+    station.drive.SetSpeed(rest.drive_context, 0.0)
+    rest.simulator.AdvanceTo(START_SETTLE_S)
+    plant, robot = station.plant, station.robot
+    V_WE = station.controller.GetOutputPort("V_WE").Eval(rest.controller_context)
+    speed = float(np.linalg.norm(V_WE[3:]))
+    if not speed < START_SETTLED_SPEED:
+        raise RuntimeError(
+            f"the arm did not come to rest on the shoe in {START_SETTLE_S} s "
+            f"(drum speed {speed:.2e} m/s, limit {START_SETTLED_SPEED:g})"
+        )
+    plant_context = plant.GetMyContextFromRoot(rest.root)
+    return plant.GetPositions(plant_context, robot.model_instance).copy()
+
+
 def _start(station: GrindingStation, *, operator_holds: bool) -> StationRun:
+    """The station at rest on the shoe (:func:`settled_start_configuration`).
+
+    Placed with the face just touching the shoe, the arm's spring is
+    stretched with no contact force against it: the policy's start lies
+    about 19 mm beyond the second shoe along its normal and 4 mm aside.  A
+    run from there would open with the drum dropping into the shoe and
+    slipping, 18 N at the peak in a replay and 28 N in the session (the
+    nominal force is 5 N), ringing for ~60 ms.  In a real experiment the
+    tool rests on the workpiece before the run starts; so here.
+    """
+    q_rest = settled_start_configuration(station)
     return start_station(
-        station, solve_start_configuration, operator_holds=operator_holds
+        station, lambda station, plant_context: q_rest, operator_holds=operator_holds
     )
 
 

@@ -204,6 +204,29 @@ def test_bench_without_the_peer_says_so(monkeypatch, capsys):
     assert "    panda-grinding: tick " in out
 
 
+@pytest.mark.parametrize(
+    "option, value, expected",
+    [
+        ("--repeats", "0", "must be at least 1, got 0"),
+        ("--scenario-repeats", "-2", "must be at least 1, got -2"),
+        ("--kernels", "many", "must be a whole number, got 'many'"),
+    ],
+)
+def test_bench_refuses_counts_below_one(option, value, expected, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["bench", option, value])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert option in err and expected in err
+
+
+def test_bench_api_names_a_bad_count():
+    from kinrefine.analysis.bench import run_benchmark
+
+    with pytest.raises(ValueError, match="scenario_repeats must be an int >= 1"):
+        run_benchmark(scenario_repeats=0)
+
+
 def test_console_entry_point_runs():
     result = subprocess.run(
         [sys.executable, "-m", "kinrefine", "--help"], capture_output=True, text=True

@@ -17,11 +17,16 @@ import pytest
 from kinrefine.diagrams.panda_grinding import (
     DRUM_FACE_OFFSET,
     PandaGrindingScenario,
+    _start,
+    fit_policy,
     grinding_demonstration,
     intended_path,
+    make_grinding_station,
     path_timing,
     run_panda_grinding,
+    solve_start_configuration,
 )
+from kinrefine.diagrams.station_run import start_station
 from kinrefine.systems.contact_pressing import pressing_offset
 
 
@@ -63,6 +68,37 @@ def test_the_pressing_offset_is_gated_by_the_contact_force():
     np.testing.assert_allclose(moved, p - (0.0, 0.0, 0.005), atol=1e-15)
     moved = pressing_offset(p, np.array((0.0, 8.0, 0.0)), 0.01, 1.0)
     np.testing.assert_allclose(moved, p - (0.0, 0.01, 0.0), atol=1e-15)
+
+
+def _contact_force_over_the_first(seconds, start):
+    """|f| of the held policy's contact on the second shoe, each 1 ms [N]."""
+    scenario = PandaGrindingScenario()
+    station = make_grinding_station(
+        fit_policy(scenario), scenario, shoe_variant="second", with_operator=False
+    )
+    run = start(station)
+    station.stack.SetGain(run.stack_context, np.zeros(6))
+    run.simulator.AdvanceTo(seconds)
+    log = station.loggers["f_contact"].FindLog(run.root)
+    # The first sample (t = 0) is the sampled contact results' zero.
+    return np.linalg.norm(log.data(), axis=0)[1:]
+
+
+def test_a_run_starts_at_rest_on_the_shoe():
+    settled = _contact_force_over_the_first(
+        0.1, lambda station: _start(station, operator_holds=False)
+    )
+    # At rest from the first tick: the force holds its level (10.4 N, the
+    # unrefined policy on the larger shoe) within 2 % over the first 100
+    # ms; SAP's regularized friction lets the drum creep, no more.
+    assert 9.5 < settled[-1] < 11.5
+    assert np.ptp(settled) < 0.02 * settled[-1]
+    # The face just touching the shoe, the drum drops into it: the first
+    # ~60 ms ring to 17.6 N, what every run opened with before.
+    touching = _contact_force_over_the_first(
+        0.1, lambda station: start_station(station, solve_start_configuration)
+    )
+    assert touching.max() > 1.5 * settled[-1]
 
 
 def test_before_refinement_the_second_shoe_is_ground_too_hard(session):
