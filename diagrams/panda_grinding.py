@@ -94,7 +94,9 @@ Decisions (where the paper and the brief leave a choice):
   With the pass plan below, the final replay's force over the band
   (2.5-7.5 N) measured, for two passes / three passes: kappa 0.15
   3.89-6.36 / 3.86-7.38 N, all in band; 0.2 3.1-7.2 N / 99.3 % in band
-  (7.5+ N at progress 0.12); 0.25 98.7 % (7.7 N at 0.12).
+  (7.5+ N at progress 0.12); 0.25 98.7 % (7.7 N at 0.12).  (Measured
+  before the runs started at rest and the replays at the refined start,
+  below; the default is now 3.89-6.47 N.)
 * **Pass plan.** Two passes, each forward to the end (progress 1) and
   back to the start (0) at 0.15 progress/s (nu = 0.75), the hand pressing
   for 3 s at each end (``[to, speed, dwell]`` legs).  The press at the
@@ -135,6 +137,14 @@ Decisions (where the paper and the brief leave a choice):
   pass 28.0 -> 21.5 N; the band metrics, over progress 0.1-0.9, and the
   passes' errors are unchanged).  The session's hand then takes hold at
   t = 0 and presses its ~8 N onto the resting drum.
+* **The refined start.** The start presses teach the start pose through
+  the reverse CDMP's end; a replay of the refined policy starts there
+  (:meth:`~kinrefine.systems.cdmp.CartesianDmp.initial_state`).  It
+  started at the demonstration's start before, 10 mm inside the second
+  shoe, and the final replay opened at 9.8 N, falling to 3.9 N by
+  progress 0.08; it now opens at 5.8 N (the taught start), dips to 2.9 N
+  at 0.08, inside the speed ramp, and peaks at 6.5 N over the whole
+  replay (band 3.89-6.47 N, every sample in band; before 3.89-6.36 N).
 * **Replays** (:func:`replay_policy`): a fresh station, nu_cmd = 1, no
   operator, the grinder at rest on the shoe at the path's start; the force
   guard at ``force_limit_N`` (far above the band) only stops a runaway.

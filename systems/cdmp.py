@@ -337,12 +337,21 @@ class CartesianDmp:
 
     # ------------------------------------------------------- state and step
     def initial_state(self, direction: int = 1) -> np.ndarray:
-        """State at the start of the forward (or the reverse) CDMP, at rest."""
+        """State at the start of the forward (or the reverse) CDMP, at rest.
+
+        The pose is where the path starts: where the other CDMP comes to
+        rest (:meth:`end_pose`), as in :meth:`path_samples` and
+        :meth:`resynchronised`.  For a fitted policy that is its ``p0``,
+        ``q0`` (the fit's end constraint puts the other CDMP's rest on the
+        demonstration's start); a learner refines the start pose through
+        the other CDMP's end (rls_learner, "End pose") and never touches
+        ``p0``, so a refined policy starts where the refinement put its
+        start, not where the demonstration did.
+        """
         dmp = self.directional(direction)
         x = np.zeros(STATE_SIZE)
-        x[IDX.p] = dmp.p0
+        x[IDX.p], x[IDX.q] = self.end_pose(-direction)
         x[IDX.z] = dmp.z0
-        x[IDX.q] = dmp.q0
         x[IDX.eta] = dmp.eta0
         x[IDX.s] = 1.0
         x[IDX.direction] = 1.0 if direction > 0 else -1.0

@@ -98,6 +98,10 @@ Decisions where the text is silent (METHOD.md):
   blends that settling into the last tenth of the path and refits both
   CDMPs to it (:meth:`CartesianDmp.resynchronised`), so the two stay one
   path end to end (0.21 mm, 0.008 deg after the tests' three passes).
+  The start of the path is the reverse CDMP's end, refined the same way
+  while the operator runs back to it; a refined policy starts there
+  (:meth:`CartesianDmp.initial_state`), not at the demonstration's start,
+  which the packed weights never carry.
 """
 
 from __future__ import annotations

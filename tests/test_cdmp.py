@@ -231,3 +231,31 @@ def test_speed_profile_stays_positive_and_the_replay_finishes(dmp):
     # ... and the replay reaches the end of the path.
     replay = dut.rollout(DT, 1.0, duration=3.0 * dmp.tau)
     assert replay.progress[-1] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_a_policy_starts_where_its_path_starts(dmp):
+    # Fitted: the reverse CDMP comes to rest on the demonstration's start.
+    np.testing.assert_array_equal(dmp.initial_state()[IDX.p], dmp.forward.p0)
+    np.testing.assert_array_equal(dmp.initial_state()[IDX.q], dmp.forward.q0)
+    # A learner moves the start by the reverse CDMP's weights at its end
+    # (rls_learner, "End pose"), never p0: 5 mm along y here, the last
+    # kernel's weights (the one active at s_end) raised by that times
+    # alpha_z beta_z over its normalised activation.
+    _, reverse = dmp.unpack_weights(dmp.weights_vector())
+    activation = dmp.kernels.forcing_vector(dmp.gains.phase_at_end)
+    ab = dmp.gains.alpha_z * dmp.gains.beta_z
+    W = reverse.W.copy()
+    W[:, 1] += 0.005 * ab * activation / (activation @ activation)
+    vector = dmp.weights_vector().copy()
+    n = dmp.num_kernels
+    start = 7 * n + 7  # the reverse's block follows the forward's
+    vector[start : start + 6 * n] = W.ravel()
+    moved = dmp.with_weights(vector)
+    p_rest, _ = moved.end_pose(-1)
+    np.testing.assert_allclose(p_rest - dmp.forward.p0, (0.0, 0.005, 0.0), atol=1e-12)
+    # The forward CDMP starts there (its p0 still the demonstration's), and
+    # its path, sampled as resynchronised() samples it, from the same pose.
+    assert np.array_equal(moved.forward.p0, dmp.forward.p0)
+    np.testing.assert_array_equal(moved.initial_state()[IDX.p], p_rest)
+    _, p, _ = moved.path_samples(1, 11)
+    np.testing.assert_array_equal(p[0], p_rest)
