@@ -24,6 +24,7 @@ from kinrefine.diagrams.panda_grinding import (
     make_grinding_station,
     path_timing,
     run_panda_grinding,
+    smoothed_force,
     solve_start_configuration,
 )
 from kinrefine.diagrams.station_run import start_station
@@ -114,14 +115,33 @@ def test_after_refinement_the_force_is_in_band(session):
     low, high = session.scenario.band_N
     assert not replay["tripped"] and replay["stop_progress"] >= 0.999
     # The issue's criterion: every sample over progress 0.1-0.9 within
-    # 2.5-7.5 N.  Measured 3.89-6.36 N, mean 5.2 N: the margins, 1.4 N below
-    # and 1.1 N above, are what a third pass spends (3.86-7.38 N measured;
-    # module docstring, "Learning fraction").
+    # 2.5-7.5 N.  Measured 3.89-6.47 N, mean 5.1 N: the margins, 1.4 N below
+    # and 1.0 N above, are what a third pass spends (3.86-7.38 N measured
+    # before the runs started at rest; module docstring, "Learning
+    # fraction").
     assert replay["in_band"], replay
     assert replay["in_band_fraction"] == 1.0
     assert low + 0.5 <= replay["force_min_N"]
     assert replay["force_max_N"] <= high - 0.5
     assert replay["force_mean_N"] == pytest.approx(5.0, abs=0.5)
+
+
+def test_the_refined_policy_starts_where_the_presses_taught_it(session):
+    # The start presses teach the start pose (the reverse CDMP's end); the
+    # final replay starts there, at rest on the shoe.  Measured 5.8 N over
+    # the first 2 % of progress, against the 9.8 N of the demonstration's
+    # start, 10 mm inside the second shoe (the original policy: 10.4 N).
+    # Within the band there, as over the band's progress; and nothing over
+    # the whole replay above the band (measured 6.5 N; 15.3 N when the runs
+    # opened with the drum dropping onto the shoe).
+    low, high = session.scenario.band_N
+    logs = session.replay_logs["final_replay"]
+    progress = logs["progress"].data()[0]
+    force = smoothed_force(logs)
+    start = force[(progress > 0.0) & (progress <= 0.02)]
+    assert start.size > 20
+    assert low < np.median(start) < high, np.median(start)
+    assert session.metrics["final_replay"]["max_force_N"] < high
 
 
 def test_the_path_error_falls(session):
