@@ -101,7 +101,7 @@ class CallbackTimes:
 
 
 def _owner_label(callback) -> str:
-    """``Class.method`` of a bound method, else the callable's name."""
+    """``"Class method"`` of a bound method, else the callable's name."""
     owner = getattr(callback, "__self__", None)
     name = getattr(callback, "__name__", "calc")
     return name if owner is None else f"{_system_label(owner)} {name}"
@@ -122,7 +122,8 @@ def timed_callbacks() -> Iterator[CallbackTimes]:
         position, keyword = _CALLBACK_ARGUMENTS[name]
 
         def declare(self, *args, **kwargs):
-            what = "update" if keyword == "update" else str(args[0] if args else "")
+            port = args[0] if args else kwargs.get("name", "")
+            what = "update" if keyword == "update" else str(port)
             label = f"{_system_label(self)} {what}"
             if keyword in kwargs:
                 kwargs[keyword] = times.wrap(label, kwargs[keyword])
@@ -143,7 +144,9 @@ def timed_callbacks() -> Iterator[CallbackTimes]:
             args = (args[0], times.wrap(_owner_label(args[1]), args[1]), *args[2:])
         return _ValueProducer(*args, **kwargs)
 
-    # The kinrefine modules that bound ValueProducer's name at import.
+    # The kinrefine modules that bound ValueProducer's name at import (a
+    # module first imported inside the context keeps Drake's: its cache
+    # entries then count in the rest).
     modules = [
         module
         for name, module in list(sys.modules.items())
