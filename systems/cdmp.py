@@ -641,8 +641,7 @@ class CartesianDmp:
         dmp = replace(self.directional(direction), w_nu=np.ones(self.num_kernels))
         pair = (dmp, dmp)
         dt = duration_factor * self.tau / (num_samples - 1)
-        x = self.initial_state(direction)
-        x[IDX.p], x[IDX.q] = self.end_pose(-direction)
+        x = self.initial_state(direction)  # at the other CDMP's rest
         x[IDX.z] = 0.0
         x[IDX.eta] = 0.0
         p = np.empty((num_samples, 3))
