@@ -77,6 +77,7 @@ def test_errors_are_reported_not_raised(tmp_path, capsys):
     assert "--duration is required" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_bench_quick_reports_the_ratio_to_the_peer(tmp_path):
     # The test environment installs the bench extra (README): the peer runs.
     report_path = tmp_path / "bench.json"
@@ -187,6 +188,7 @@ def test_bench_quick_reports_the_ratio_to_the_peer(tmp_path):
     assert "WristForceTorqueSensor" in breakdowns["panda-pih"]["systems"]
 
 
+@pytest.mark.slow
 def test_bench_without_the_peer_says_so(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "movement_primitives", None)
     assert main(["bench", "--quick", "--kernels", "20"]) == 0

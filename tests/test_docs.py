@@ -9,10 +9,10 @@ it exits non-zero.  The pages keep their examples short (``--quick``,
 
 Exceptions, each marked ``<!-- docs-test: skip (reason) -->`` on the line
 before its block: only the README's two set-up commands.  The first
-creates a virtual environment and installs the package into it, which is
-what these tests already run in (a second install of Drake would take
-minutes and the network); the second runs the whole test suite, this test
-included, and is what CI runs (``.ci/run``).  The last test holds the
+creates the virtual environment and installs the package into it
+(``.ci/setup``), which is what these tests already run in (a second install
+of Drake would take minutes and the network); the second is the whole test
+suite, this test included, as CI runs it (``.ci/run``).  The last test holds the
 exceptions to exactly those two.
 
 The port tables of docs/ports.md are generated from the built systems
@@ -105,6 +105,7 @@ def _pages_with_commands():
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "page", _pages_with_commands(), ids=lambda page: page.relative_to(ROOT).as_posix()
 )
@@ -137,9 +138,15 @@ def test_only_the_readme_set_up_commands_are_skipped():
         for _, text, _, skip in code_blocks(page)
         if skip is not None
     ]
-    assert [name for name, _ in skipped] == ["README.md", "README.md"]
-    for _, text in skipped:
-        assert text.startswith("python3 -m venv .venv && .venv/bin/pip install")
+    # The main job on built-in defaults, then the test command that CI runs.
+    assert skipped == [
+        (
+            "README.md",
+            "bash .ci/setup && .venv/bin/kinrefine simulate panda-pih "
+            "--out out/panda-pih\n",
+        ),
+        ("README.md", "bash .ci/run\n"),
+    ]
 
 
 def test_every_page_is_linked_from_the_readme_and_links_resolve():

@@ -131,6 +131,7 @@ def test_arms_hold_without_push(hold):
     assert m["saturated_steps"] == 0
 
 
+@pytest.mark.slow
 def test_push_moves_the_pair_and_keeps_the_relative_pose(push):
     m = push.metrics
     print("push", m)

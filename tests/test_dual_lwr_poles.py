@@ -39,6 +39,7 @@ def session(tmp_path_factory, progress_calls):
     return result, out
 
 
+@pytest.mark.slow
 def test_the_runner_reports_its_progress(session, progress_calls):
     """The progress callback (a ProgressReporter in the CLI) is called from
     the session loop every 50 ms of simulated time, with the time rising
@@ -81,6 +82,7 @@ def test_intended_path_clears_the_obstacle_and_keeps_the_ends():
         assert 1.0 - abs(float(np.dot(q_a, target.q[k]))) < 1e-12
 
 
+@pytest.mark.slow
 def test_absolute_path_error_falls(session):
     result, _ = session
     passes = result.metrics["passes"]
@@ -101,6 +103,7 @@ def test_absolute_path_error_falls(session):
     assert last["orientation_rms_rad"] < 4.4e-3
 
 
+@pytest.mark.slow
 def test_relative_pose_stays_within_tolerance(session):
     result, _ = session
     metrics = result.metrics
@@ -125,6 +128,7 @@ def test_relative_pose_stays_within_tolerance(session):
         assert entry["realtime_factor"] > 0.0
 
 
+@pytest.mark.slow
 def test_nothing_is_nan_and_outputs_are_written(session):
     result, out = session
     session_metrics = result.metrics["session"]
@@ -151,6 +155,7 @@ def test_nothing_is_nan_and_outputs_are_written(session):
         assert (out / f"paths.{suffix}").stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_the_refined_pair_inserts_the_pole(session):
     result, _ = session
     insertion = result.metrics["insertion"]
@@ -166,6 +171,7 @@ def test_the_refined_pair_inserts_the_pole(session):
     assert insertion["max_contact_force_N"] == 0.0
 
 
+@pytest.mark.slow
 def test_a_misaligned_pair_meets_the_rim():
     # The check that the socket's contact is real: 1 mm off the axis (twice
     # the clearance) the tip lands on the rim at about 1.1 s (79 N measured)

@@ -45,6 +45,7 @@ def figures(tmp_path_factory):
     return out, json.loads((out / "figures.json").read_text()), result.stdout
 
 
+@pytest.mark.slow
 def test_the_command_reports_what_it_wrote(figures):
     _, report, stdout = figures
     assert report["format"] == "kinrefine-figures"
@@ -55,6 +56,7 @@ def test_the_command_reports_what_it_wrote(figures):
         assert f"{figure['name']}: {', '.join(figure['files'])}" in stdout
 
 
+@pytest.mark.slow
 def test_every_figure_of_the_issue_is_listed(figures):
     _, report, _ = figures
     names = {figure["name"] for figure in report["figures"]}
@@ -75,6 +77,7 @@ def test_every_figure_of_the_issue_is_listed(figures):
             ), (variant, kind)
 
 
+@pytest.mark.slow
 def test_each_figure_is_a_non_empty_pdf_and_a_non_blank_png(figures):
     out, report, _ = figures
     for figure in report["figures"]:
@@ -93,6 +96,7 @@ def test_each_figure_is_a_non_empty_pdf_and_a_non_blank_png(figures):
         assert len(np.unique(packed)) > 20, figure["name"]
 
 
+@pytest.mark.slow
 def test_each_figure_names_its_source_command_and_time(figures):
     _, report, _ = figures
     sources = {source["name"]: source for source in report["sources"]}
@@ -107,6 +111,7 @@ def test_each_figure_names_its_source_command_and_time(figures):
     assert sources["panda-pih"]["changes"]["velocity_profile"] == []
 
 
+@pytest.mark.slow
 def test_the_quick_point_scenario_file_reruns_as_its_command_says(figures):
     from kinrefine.diagrams.scenario_files import load_scenario
 

@@ -9,8 +9,10 @@ numbers below.
 """
 
 import itertools
+import json
 import math
 
+import matplotlib.image
 import numpy as np
 import pytest
 
@@ -102,6 +104,7 @@ def test_a_run_starts_at_rest_on_the_shoe():
     assert touching.max() > 1.5 * settled[-1]
 
 
+@pytest.mark.slow
 def test_before_refinement_the_second_shoe_is_ground_too_hard(session):
     replay = session.metrics["initial_replay"]
     # Measured 9.98-10.46 N: the 10 mm larger shoe adds 500 N/m x 10 mm.
@@ -110,6 +113,7 @@ def test_before_refinement_the_second_shoe_is_ground_too_hard(session):
     assert not replay["in_band"]
 
 
+@pytest.mark.slow
 def test_after_refinement_the_force_is_in_band(session):
     replay = session.metrics["final_replay"]
     low, high = session.scenario.band_N
@@ -126,6 +130,7 @@ def test_after_refinement_the_force_is_in_band(session):
     assert replay["force_mean_N"] == pytest.approx(5.0, abs=0.5)
 
 
+@pytest.mark.slow
 def test_the_refined_policy_starts_where_the_presses_taught_it(session):
     # The start presses teach the start pose (the reverse CDMP's end); the
     # final replay starts there, at rest on the shoe.  Measured 5.8 N over
@@ -144,6 +149,7 @@ def test_the_refined_policy_starts_where_the_presses_taught_it(session):
     assert session.metrics["final_replay"]["max_force_N"] < high
 
 
+@pytest.mark.slow
 def test_the_path_error_falls(session):
     passes = session.metrics["passes"]
     assert len(passes) == 3
@@ -157,6 +163,7 @@ def test_the_path_error_falls(session):
     assert rms[-1] < rms[0] / 6.0
 
 
+@pytest.mark.slow
 def test_nothing_is_nan(session):
     def numbers(value):
         if isinstance(value, dict):
@@ -177,15 +184,26 @@ def test_nothing_is_nan(session):
             assert np.all(np.isfinite(log.data()))
 
 
+@pytest.mark.slow
 def test_outputs_are_written(session, tmp_path):
     from kinrefine.diagrams.panda_grinding import write_outputs
 
-    written = write_outputs(session, tmp_path)
-    names = sorted(p.name for p in written)
-    assert "metrics.json" in names
-    assert "paths.png" in names and "force_along_path.png" in names
+    written = {p.name: p for p in write_outputs(session, tmp_path)}
+    # The file holds the session's metrics, exactly (JSON's types).
+    stored = json.loads(written["metrics.json"].read_text())
+    assert stored == json.loads(json.dumps(session.metrics))
+    for name in ("paths", "force_along_path"):
+        image = matplotlib.image.imread(written[f"{name}.png"])
+        # A drawn figure, not a blank canvas: at least a tenth of the pixels
+        # differ from the background (lines, axes, labels).
+        background = image[0, 0]
+        drawn = np.any(np.abs(image - background) > 0.05, axis=-1).mean()
+        assert image.shape[0] > 300 and image.shape[1] > 300, name
+        assert drawn > 0.02, f"{name}.png is nearly blank ({drawn:.3f} drawn)"
+        assert written[f"{name}.pdf"].read_bytes().startswith(b"%PDF"), name
 
 
+@pytest.mark.slow
 def test_the_replay_of_the_whole_session_stays_small(session):
     """The Meshcat replay of the default session on the second shoe: the
     frame rate sets the animation's share of the page."""

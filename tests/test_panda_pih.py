@@ -49,6 +49,7 @@ def test_the_displaced_grasp_moves_the_tip_by_17_mm():
     assert tip[0] == pytest.approx(0.010 + 0.08 * math.sin(math.radians(5.0)), 1e-4)
 
 
+@pytest.mark.slow
 def test_before_refinement_the_insertion_fails(session):
     attempt = session.metrics["initial_attempt"]
     assert attempt["tripped"]
@@ -62,6 +63,7 @@ def test_before_refinement_the_insertion_fails(session):
     assert 0.85 < attempt["stop_progress"] < 0.92
 
 
+@pytest.mark.slow
 def test_the_path_error_falls(session):
     passes = session.metrics["passes"]
     assert len(passes) == 3
@@ -77,6 +79,7 @@ def test_the_path_error_falls(session):
     assert passes[-1]["end_position_error_m"] < 0.4 * passes[0]["end_position_error_m"]
 
 
+@pytest.mark.slow
 def test_the_refined_insertion_succeeds(session):
     replay = session.metrics["final_replay"]
     scenario = PandaPihScenario()
@@ -96,6 +99,7 @@ def test_the_refined_insertion_succeeds(session):
     assert replay["max_force_N"] < 0.5 * scenario.force_limit_N
 
 
+@pytest.mark.slow
 def test_the_replay_runs_the_learned_speed_profile(session):
     final, refined = session.final_policy, session.refined_policy
     # The refined policy carries no profile (w_nu = 1); the final one the
@@ -114,6 +118,7 @@ def test_the_replay_runs_the_learned_speed_profile(session):
     assert replay["duration_s"] > 1.5 * final.tau
 
 
+@pytest.mark.slow
 def test_forces_per_pass_are_reported(session):
     passes = session.metrics["passes"][1:]
     # The guided passes press the peg into the chamfer and walls while the
@@ -128,6 +133,7 @@ def test_forces_per_pass_are_reported(session):
         assert entry["duration_s"] > 0.0 and entry["realtime_factor"] > 0.0
 
 
+@pytest.mark.slow
 def test_nothing_is_nan(session):
     def numbers(value):
         if isinstance(value, dict):
@@ -150,6 +156,7 @@ def test_nothing_is_nan(session):
         assert np.all(np.isfinite(force))
 
 
+@pytest.mark.slow
 def test_the_replay_of_the_whole_session_stays_small(session):
     """The Meshcat replay of the default session (74 s simulated): the
     frame rate sets the animation's share of the page."""

@@ -41,6 +41,7 @@ def session(request):
 REMAINING_AFTER_ONE_PASS = {"a": 0.32, "b": 0.55, "c": 0.34}
 
 
+@pytest.mark.slow
 def test_the_pass_completes(session):
     _, result = session
     passes = result.metrics["passes"]
@@ -49,6 +50,7 @@ def test_the_pass_completes(session):
     assert 4.0 < passes[1]["duration_s"] < 20.0
 
 
+@pytest.mark.slow
 def test_a_pass_moves_the_policy_toward_the_target(session):
     variant, result = session
     before, after = result.metrics["passes"]
@@ -61,6 +63,7 @@ def test_a_pass_moves_the_policy_toward_the_target(session):
     assert after["end_position_error_m"] < before["end_position_error_m"]
 
 
+@pytest.mark.slow
 def test_nothing_is_nan(session):
     _, result = session
     for log in result.logs.values():
@@ -68,6 +71,7 @@ def test_nothing_is_nan(session):
     assert np.all(np.isfinite(result.refined_policy.weights_vector()))
 
 
+@pytest.mark.slow
 def test_operator_effort_is_human(session):
     _, result = session
     effort = result.metrics["passes"][1]["operator_effort_mean_N"]
@@ -92,6 +96,7 @@ def velocity_pass(request):
     return scenario, run_point_refinement(scenario, max_time=40.0)
 
 
+@pytest.mark.slow
 def test_velocity_pass_teaches_the_speed_profile(velocity_pass):
     _, result = velocity_pass
     metrics = result.metrics["velocity_pass"]
@@ -110,6 +115,7 @@ def test_velocity_pass_teaches_the_speed_profile(velocity_pass):
     assert metrics["replay_duration_s"] is not None
 
 
+@pytest.mark.slow
 def test_velocity_pass_leaves_the_path_alone(velocity_pass):
     _, result = velocity_pass
     # K_l = 0 during the velocity pass: the weights are bit-identical.
@@ -154,6 +160,7 @@ REMAINING_AFTER_THREE_PASSES = {
 }
 
 
+@pytest.mark.slow
 def test_three_passes_converge(three_passes):
     variant, result = three_passes
     passes = result.metrics["passes"]
@@ -169,6 +176,7 @@ def test_three_passes_converge(three_passes):
     assert consistency["orientation_max_rad"] < np.radians(0.5)
 
 
+@pytest.mark.slow
 def test_batch_regression_corrupts_the_path_with_phase_errors():
     """The earlier method (ref [16]) on the same guidance: refit at each
     direction change from the poses stored at their phases.

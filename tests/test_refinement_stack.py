@@ -63,6 +63,7 @@ def both(runs):
     return runs["python"], runs["modular"]
 
 
+@pytest.mark.slow
 def test_trajectories_are_identical(both):
     fused, modular = both
     for name in ("cdmp", "tool", "hand", "frame"):
@@ -73,6 +74,7 @@ def test_trajectories_are_identical(both):
     assert fused.metrics["passes"][1]["direction_changes"] >= 2
 
 
+@pytest.mark.slow
 def test_refined_policies_are_identical(both):
     fused, modular = both
     np.testing.assert_array_equal(
@@ -83,6 +85,7 @@ def test_refined_policies_are_identical(both):
     )
 
 
+@pytest.mark.slow
 def test_logged_nu_is_the_value_the_cdmp_applied(both):
     # The fused stack's nu output is the scaling of its last tick, which the
     # CDMP's state records as |nu| (speed) and the running direction.  (The
@@ -130,6 +133,7 @@ def test_declares_only_the_inputs_it_uses(dmp):
     assert names[("displacement", "d_double_prime")] == ["p_WT", "quaternion_WT"]
 
 
+@pytest.mark.slow
 def test_numba_backend_matches_python(runs):
     if "numba" not in runs:
         pytest.skip("numba is not installed")

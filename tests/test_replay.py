@@ -88,6 +88,7 @@ def replay(tmp_path_factory):
     return out / "replay.html"
 
 
+@pytest.mark.slow
 def test_replay_is_self_contained(replay):
     text = replay.read_text()
     # Meshcat's viewer is inlined, nothing is fetched: the page opens offline.
@@ -97,6 +98,7 @@ def test_replay_is_self_contained(replay):
     assert replay.stat().st_size < 4e6
 
 
+@pytest.mark.slow
 def test_replay_renders_the_scene_without_console_errors(replay, tmp_path):
     pixels, errors = render(replay, tmp_path / "replay.png")
     assert errors == []
@@ -197,12 +199,14 @@ def _check_robot_replay(html, frames, metrics, parts, tmp_path, min_path_pixels=
     assert orange > min_path_pixels and green > min_path_pixels, (orange, green)
 
 
+@pytest.mark.slow
 def test_panda_pih_replay_renders_robot_hole_and_paths(pih_replay, tmp_path):
     html, frames, metrics = pih_replay
     # The session (attempt and the pass) and the final replay.
     _check_robot_replay(html, frames, metrics, 2, tmp_path)
 
 
+@pytest.mark.slow
 def test_panda_grinding_replay_renders_robot_shoe_and_paths(grinding_replay, tmp_path):
     html, frames, metrics = grinding_replay
     # The first shoe's replay is not drawn (another shoe); the simulated
@@ -229,6 +233,7 @@ def dual_lwr_poles_replay(tmp_path_factory):
     return _replay_of_text(tmp_path_factory, "dual_lwr_poles", DUAL_LWR_POLES_QUICK)
 
 
+@pytest.mark.slow
 def test_dual_lwr_poles_replay_renders_both_arms_socket_and_paths(
     dual_lwr_poles_replay, tmp_path
 ):
@@ -256,6 +261,7 @@ def ur10_assembly_replay(tmp_path_factory):
     return _replay_of_text(tmp_path_factory, "ur10_assembly", UR10_ASSEMBLY_QUICK)
 
 
+@pytest.mark.slow
 def test_ur10_assembly_replay_renders_robot_housing_and_paths(
     ur10_assembly_replay, tmp_path
 ):

@@ -125,6 +125,7 @@ def refined(dmp):
     return learner, context, operator, trace
 
 
+@pytest.mark.slow
 def test_learning_converges_to_the_target(dmp, refined):
     learner, context, operator, _ = refined
     before_rms, before_end = _error_to_target(dmp, operator)
@@ -141,6 +142,7 @@ def test_learning_converges_to_the_target(dmp, refined):
     assert after_end < 1e-3
 
 
+@pytest.mark.slow
 def test_the_papers_regressor_diverges_where_the_filtered_one_converges(dmp, refined):
     """Eq (25) with x(s) ignores the transformation system's lag (METHOD.md):
     at kappa = 1 the first pass is good (1.2 mm) and the next ones undo it
@@ -154,6 +156,7 @@ def test_the_papers_regressor_diverges_where_the_filtered_one_converges(dmp, ref
     assert kernel_rms > 3.0 * filtered_rms
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("kappa", "measured"),
     [(0.8, 0.42e-3), (1.0, 0.41e-3)],
@@ -185,6 +188,7 @@ def test_the_augmented_error_converges_at_high_gain(dmp, refined, kappa, measure
     assert deviation.position_max < 1e-3
 
 
+@pytest.mark.slow
 def test_the_filtered_regressor_diverges_at_high_gain(dmp, refined):
     """The double counting the augmented error removes: the filtered
     regressor at kappa = 0.8 gets worse pass after pass (measured 6.46,
@@ -229,6 +233,7 @@ def test_augmented_error_is_d_while_the_weights_are_constant(dmp):
     assert not np.any(state[core._phi])
 
 
+@pytest.mark.slow
 def test_resynchronisation_keeps_one_path_end_to_end(refined):
     learner, context, _, _ = refined
     policy = learner.refined_policy(context)

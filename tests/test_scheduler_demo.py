@@ -45,6 +45,7 @@ def test_scenario_is_the_housing_after_a_tenfold_jump():
         run_stiffness_jump("safe", arm="panda")
 
 
+@pytest.mark.slow
 def test_scheduled_gain_stays_stable_where_the_free_motion_gain_diverges(demo):
     runs = demo.runs
     scheduled, free, safe = (runs[p] for p in GAIN_POLICIES)
@@ -68,6 +69,7 @@ def test_scheduled_gain_stays_stable_where_the_free_motion_gain_diverges(demo):
     assert scheduled.K_l[-1] == pytest.approx(safe.K_l[-1], rel=0.01)
 
 
+@pytest.mark.slow
 def test_scheduled_gain_learns_faster_than_the_safe_gain_where_soft(demo, loop):
     scenario = demo.scenario
     scheduled, safe = demo.runs["scheduled"], demo.runs["safe"]
@@ -94,6 +96,7 @@ def test_scheduled_gain_learns_faster_than_the_safe_gain_where_soft(demo, loop):
     assert scheduled.settling_time(*stiff, 0.1) < 1.2 * safe.settling_time(*stiff, 0.1)
 
 
+@pytest.mark.slow
 def test_estimate_is_the_true_stiffness_before_and_after(demo, loop):
     scheduled = demo.runs["scheduled"]
     t_jump = demo.scenario.t_jump
@@ -113,6 +116,7 @@ def test_estimate_is_the_true_stiffness_before_and_after(demo, loop):
     assert not dut.divergent
 
 
+@pytest.mark.slow
 def test_report_is_json_and_carries_the_verdicts(demo, tmp_path):
     dut = json.loads(json.dumps(scheduler_report(demo)))
     assert set(dut["runs"]) == set(GAIN_POLICIES)

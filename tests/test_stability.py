@@ -130,9 +130,8 @@ def test_critical_gain_of_drake_and_analytic_model_agree(params):
         dut = replace(params, k_env=k_env)
         analytic = critical_gain(dut)
         drake = critical_gain_drake(dut)
-        # The issue's criterion is 10 %; the two differ only by RK4 against
-        # the exact ZOH and bisect to 1e-6, so 1e-4 holds.
-        assert drake / analytic == pytest.approx(1.0, abs=0.10)
+        # The two differ only by RK4 against the exact ZOH and bisect to
+        # 1e-6, so 1e-4 holds (the issue asked for 10 %).
         assert drake / analytic == pytest.approx(1.0, abs=1e-4)
 
 

@@ -129,6 +129,7 @@ def pih_breakdown():
     return tick_breakdown(lambda: bench.start(None), chunks=2, chunk_s=0.05)
 
 
+@pytest.mark.slow
 def test_the_panda_station_tick_is_split_by_its_callbacks(pih_breakdown):
     report = pih_breakdown
     callbacks = report["callbacks"]

@@ -141,6 +141,7 @@ def test_the_sensor_compensates_the_part_below_the_compliant_wrist():
     assert np.abs(wrist[0:2]).max() < 0.5e-3  # the device hardly moves at rest
 
 
+@pytest.mark.slow
 def test_the_session_runs_and_nothing_is_nan(session, tmp_path):
     metrics = session.metrics
     flat = [
@@ -153,6 +154,7 @@ def test_the_session_runs_and_nothing_is_nan(session, tmp_path):
     assert {"metrics.json", "paths.png", "forces.png"} <= names
 
 
+@pytest.mark.slow
 def test_before_refinement_the_part_lands_on_the_rim(session):
     attempt = session.metrics["initial_attempt"]
     assert attempt["tripped"]
@@ -201,6 +203,7 @@ def test_the_part_is_a_chamfered_prism():
     assert SHORT.part_chamfer_m + SHORT.clearance_m < offset
 
 
+@pytest.mark.slow
 def test_on_the_rim_the_contact_is_steady_without_chatter(session):
     rim = session.metrics["passes"][1]
     # Measured 10.0 N peak here (rigid part 15.1 N): the hand's push
@@ -219,6 +222,7 @@ def test_on_the_rim_the_contact_is_steady_without_chatter(session):
     assert rim["resynchronisations"] <= 3
 
 
+@pytest.mark.slow
 def test_the_free_space_pass_learns_the_offset_above_the_bore(session):
     before = session.metrics["passes"][0]["lateral_error_m"]
     after = session.metrics["passes"][-1]["lateral_error_m"]
@@ -238,6 +242,7 @@ def test_the_free_space_pass_learns_the_offset_above_the_bore(session):
     assert free["resynchronisations"] <= 3
 
 
+@pytest.mark.slow
 def test_the_success_metric_is_reported(session):
     replay = session.metrics["final_replay"]
     assert {"depth_m", "max_force_N", "tripped", "success", "stability"} <= set(replay)
@@ -251,6 +256,7 @@ def test_the_success_metric_is_reported(session):
     assert session.metrics["simulation"]["realtime_factor"] > 0.2
 
 
+@pytest.mark.slow
 def test_the_default_session_meets_the_success_metric(default_session):
     metrics = default_session.metrics
     replay = metrics["final_replay"]
@@ -274,6 +280,7 @@ def test_the_default_session_meets_the_success_metric(default_session):
     assert 4.0e3 < metrics["contact_stiffness_N_per_m"] < 4.8e3
 
 
+@pytest.mark.slow
 def test_the_default_entry_pass_teaches_the_entry(default_session):
     passes = default_session.metrics["passes"]
     before = passes[2]["lateral_error_m"]
