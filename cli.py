@@ -475,6 +475,52 @@ def command_bench(args) -> int:
     return 0
 
 
+def command_sweep(args) -> int:
+    from kinrefine.analysis.sweep import run_sweep
+    from kinrefine.analysis.sweep_bench import format_bench, run_sweep_bench
+    from kinrefine.analysis.sweep_spec import load_spec
+
+    if args.workers is not None and args.scheduler is not None:
+        raise ValueError(
+            "--workers and --scheduler: give one (a scheduler has its own)"
+        )
+    spec = load_spec(args.spec)
+    if args.bench:
+        if args.scheduler is not None:
+            raise ValueError("--bench measures LocalClusters; no --scheduler")
+        report = run_sweep_bench(spec, Path(args.out), quiet=args.quiet)
+        print(format_bench(report))
+        print(f"wrote {Path(args.out) / 'bench.json'}")
+        return 0
+    print(f"{args.spec}: {len(spec.runs)} runs", file=sys.stderr)
+    try:
+        outcome = run_sweep(
+            spec,
+            args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            quiet=args.quiet,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"interrupted: {Path(args.out) / 'results.parquet'} holds the runs "
+            "that ended; the same command resumes",
+            file=sys.stderr,
+        )
+        return 130
+    success = outcome.summary["success"]
+    low, high = success["interval"]
+    print(
+        f"{outcome.executed} runs now, {outcome.skipped} from before; "
+        f"success {success['successes']}/{success['runs']} "
+        f"[{low:.3f}, {high:.3f}] (95 % Wilson); "
+        + ", ".join(f"{k} {v}" for k, v in sorted(outcome.summary["statuses"].items()))
+    )
+    for path in outcome.files:
+        print(f"wrote {path}")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -616,6 +662,36 @@ def build_parser() -> argparse.ArgumentParser:
         "--quick", action="store_true", help="one short run each (a smoke test)"
     )
     bench.set_defaults(run=command_bench)
+
+    sweep = commands.add_parser(
+        "sweep", help="a parameter sweep or Monte-Carlo study on Dask"
+    )
+    sweep.add_argument("spec", help="sweep spec YAML (kinrefine.analysis.sweep_spec)")
+    sweep.add_argument("--out", required=True, help="output folder (resumed)")
+    sweep.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="workers of the local Dask cluster (default one a core)",
+    )
+    sweep.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a running Dask scheduler to use instead, e.g. tcp://host:8786",
+    )
+    sweep.add_argument(
+        "--bench",
+        action="store_true",
+        help="throughput with 1 and 2 workers on the spec's runs, and the "
+        "scheduler's cost per task (OUT/bench.json)",
+    )
+    sweep.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress line (it is shown only on a terminal, never in CI)",
+    )
+    sweep.set_defaults(run=command_sweep)
     return parser
 
 

@@ -54,7 +54,7 @@ import types
 import typing
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
 from kinrefine.systems.files import atomic_write_text
 
@@ -142,6 +142,21 @@ def load_scenario(path):
         document = yaml_load(filename=str(path))
     except Exception as error:
         raise ScenarioFileError(f"{path}: not valid YAML: {error}") from error
+    return _load_document(document, path, filename=str(path))
+
+
+def scenario_from_document(document, source: str):
+    """A scenario from a parsed scenario file, ``{kind: {field: value}}``.
+
+    Validated as :func:`load_scenario` validates a file (the same checks and
+    messages); ``source`` stands for the file's name in the messages, e.g.
+    ``"study.yaml, run 3"``.  For callers that build scenarios from pieces,
+    as a sweep applies its factors to a base scenario file.
+    """
+    return _load_document(copy.deepcopy(document), source, filename=None)
+
+
+def _load_document(document, path, filename):
     kinds = ", ".join(SCENARIO_KINDS)
     if not isinstance(document, dict) or len(document) != 1:
         found = list(document) if isinstance(document, dict) else type(document)
@@ -160,12 +175,13 @@ def load_scenario(path):
     schema = scenario_schema(kind)
     mirror = _mirror(schema)
     _check_against_schema(document[kind], mirror, kind, path)
+    source = {"filename": filename} if filename else {"data": yaml_dump(document)}
     try:
         loaded = yaml_load_typed(
             schema=mirror,
-            filename=str(path),
             child_name=kind,
             defaults=_to_mirror(schema()),
+            **source,
         )
     except (RuntimeError, ValueError, TypeError, AssertionError) as error:
         # _check_against_schema follows Drake's rules, so this is a case it
@@ -652,6 +668,7 @@ __all__ = [
     "format_scenario",
     "load_scenario",
     "resolve_scenario_path",
+    "scenario_from_document",
     "scenario_kind",
     "scenario_schema",
     "shipped_scenarios",
