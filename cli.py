@@ -478,13 +478,15 @@ def command_bench(args) -> int:
 def command_sweep(args) -> int:
     from kinrefine.analysis.sweep import run_sweep
     from kinrefine.analysis.sweep_bench import format_bench, run_sweep_bench
-    from kinrefine.analysis.sweep_spec import load_spec
+    from kinrefine.analysis.sweep_spec import load_spec, select_runs
 
     if args.workers is not None and args.scheduler is not None:
         raise ValueError(
             "--workers and --scheduler: give one (a scheduler has its own)"
         )
     spec = load_spec(args.spec)
+    if args.select:
+        spec = select_runs(spec, args.select)
     if args.bench:
         if args.scheduler is not None:
             raise ValueError("--bench measures LocalClusters; no --scheduler")
@@ -679,6 +681,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="ADDRESS",
         help="a running Dask scheduler to use instead, e.g. tcp://host:8786",
+    )
+    sweep.add_argument(
+        "--select",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="run only the runs with this factor value (or seed=N); repeatable: "
+        "a slice that the whole spec later resumes from",
     )
     sweep.add_argument(
         "--bench",

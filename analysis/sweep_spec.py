@@ -222,6 +222,41 @@ def spec_from_document(document, path) -> SweepSpec:
     )
 
 
+def select_runs(spec: SweepSpec, selections) -> SweepSpec:
+    """``spec`` with only the runs that match every ``NAME=VALUE`` of
+    ``selections`` (a factor's name or ``seed``; a number matches equal
+    numbers): a slice of a study, whose runs keep their keys, so that the
+    whole spec later resumes from the slice's results."""
+    runs = list(spec.runs)
+    names = [factor.name for factor in spec.factors] + ["seed"]
+    for selection in selections:
+        name, equals, text = selection.partition("=")
+        if not equals or name not in names:
+            raise SweepSpecError(
+                f"{spec.path}: --select {selection!r}: expected NAME=VALUE with "
+                f"NAME one of {', '.join(names)}"
+            )
+        runs = [
+            run
+            for run in runs
+            if _matches(run.seed if name == "seed" else run.factors[name], text)
+        ]
+    if not runs:
+        raise SweepSpecError(
+            f"{spec.path}: --select {' '.join(selections)}: matches no run"
+        )
+    return dataclasses.replace(spec, runs=tuple(runs))
+
+
+def _matches(value, text: str) -> bool:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        try:
+            return float(text) == float(value)
+        except ValueError:
+            return False
+    return _label(value) == text
+
+
 def run_id(kind: str, scenario, seed) -> str:
     """A run's key: SHA-256 of the canonical JSON of kind, scenario and seed."""
     canonical = json.dumps(
@@ -345,6 +380,13 @@ def _integer(value, key, low, fail) -> int:
 
 
 def _number(value, key, fail) -> float:
+    if isinstance(value, str):
+        # YAML 1.1 (PyYAML) reads 1.0e4, without the exponent's sign, as a
+        # string; the scenario files accept such numbers too.
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise fail(f"{key}: expected a number, got {value!r}")
     if not math.isfinite(value):
@@ -528,5 +570,6 @@ __all__ = [
     "load_spec",
     "metric_value",
     "run_id",
+    "select_runs",
     "spec_from_document",
 ]

@@ -267,24 +267,39 @@ def test_progress_line_counts_failures_and_gives_an_eta():
     assert dut.line() == "sweep: 4/10 runs, 2 from before, 1 failed, ETA 1 min 30 s"
 
 
+SHIPPED_RUNS = {
+    "a_panda_pih_robustness.yaml": 4 * 5 * 5,
+    "b_paper_method_vs_defaults.yaml": 3 * 2 * 5 * 3,
+    "c_stability_ur10_contact.yaml": 5 * 5 * 2,
+    "bench_point_a.yaml": 4,
+}
+"""Runs of each runnable shipped spec: the product of its factors' levels
+and its seeds."""
+
+
 def shipped_specs():
     return sorted(STUDIES.glob("*.yaml"))
 
 
-NEEDS_KEYS_NOT_YET_IN_SCENARIOS = {"d_operator_precision.yaml"}
+NEEDS_KEYS_NOT_YET_IN_SCENARIOS = {
+    "c_stability_point_b.yaml": "unknown key point.environment_stiffness",
+    "d_operator_precision.yaml": "unknown key point.operator.perceived_path_bias_m",
+}
 """Study specs written against scenario keys that do not exist yet: they
-must be refused, naming the missing key, until the operator has them."""
+are refused, naming the missing key, until the scenarios have them (then
+this test fails, and the spec joins the runnable ones)."""
 
 
 @pytest.mark.parametrize("path", shipped_specs(), ids=lambda path: path.name)
 def test_shipped_study_specs_expand(path):
     if path.name in NEEDS_KEYS_NOT_YET_IN_SCENARIOS:
-        with pytest.raises(ValueError, match="unknown key"):
+        with pytest.raises(ValueError) as error:
             load_spec(path)
+        assert NEEDS_KEYS_NOT_YET_IN_SCENARIOS[path.name] in str(error.value)
         return
     dut = load_spec(path)
     print(f"{path.name}: {len(dut.runs)} runs")
-    assert len(dut.runs) >= 1
+    assert len(dut.runs) == SHIPPED_RUNS[path.name]
     assert len({run.run_id for run in dut.runs}) == len(dut.runs)
 
 

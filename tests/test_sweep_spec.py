@@ -9,6 +9,7 @@ from kinrefine.analysis.sweep_spec import (
     SweepSpecError,
     is_success,
     metric_value,
+    select_runs,
     spec_from_document,
 )
 from kinrefine.analysis.sweep_summary import mean_interval, wilson_interval
@@ -139,6 +140,20 @@ def test_bad_specs_are_refused_naming_the_key(document, message):
         spec(**document)
     assert message in str(error.value)
     assert str(error.value).startswith("study.yaml")
+
+
+def test_a_slice_keeps_the_runs_and_their_keys():
+    whole = spec(
+        factors={"learning_fraction": [0.5, 1.0], "variant": ["a", "c"]}, seeds=3
+    )
+    dut = select_runs(whole, ["variant=c", "learning_fraction=1", "seed=2"])
+    (run,) = dut.runs
+    assert (run.factors, run.seed) == ({"learning_fraction": 1.0, "variant": "c"}, 2)
+    assert run in whole.runs  # same index and key: the whole spec resumes
+    with pytest.raises(SweepSpecError, match="NAME one of learning_fraction"):
+        select_runs(whole, ["kappa=1"])
+    with pytest.raises(SweepSpecError, match="matches no run"):
+        select_runs(whole, ["variant=b"])
 
 
 def test_metric_paths_and_success():
