@@ -271,6 +271,10 @@ def rows_table(rows: dict) -> pd.DataFrame:
         return pd.DataFrame(columns=[*FIRST_COLUMNS, *RUN_COLUMNS])
     metrics = sorted(c for c in table.columns if c.startswith("metrics."))
     fixed = [*FIRST_COLUMNS, *RUN_COLUMNS]
+    for column in fixed:
+        if column not in table:
+            # A column no row has a value in (seed, without seeds).
+            table[column] = None
     factors = [c for c in table.columns if c not in fixed and c not in metrics]
     return table[[*FIRST_COLUMNS, *factors, *RUN_COLUMNS, *metrics]]
 

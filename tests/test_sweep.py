@@ -7,6 +7,7 @@ seconds (most of it the child process's import of Drake).  One slow test
 runs real point sessions through ``kinrefine sweep``.
 """
 
+import dataclasses
 import io
 import json
 import os
@@ -91,40 +92,27 @@ def leftover_children():
     return found
 
 
-def test_tiny_sweep_records_every_outcome(tmp_path, client):
+def test_tiny_sweep_records_each_run(tmp_path, client):
+    """Two runs, one a worker: a completed run and one that raises."""
     spec = stand_in_spec(
         tmp_path,
         {
             "small": {"offset_end_m": 0.005},
-            "large": {"offset_end_m": 0.02},
             "raises": {"offset_middle_deg": sweep_cases.RAISES_DEG},
-            "diverges": {"offset_middle_deg": sweep_cases.DIVERGES_DEG},
         },
     )
     outcome = run_sweep(spec, tmp_path / "out", client=client, runner=STAND_IN)
-    assert (outcome.executed, outcome.skipped) == (4, 0)
+    assert (outcome.executed, outcome.skipped) == (2, 0)
     table = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    assert table["run_id"].tolist() == [run.run_id for run in spec.runs]
     table = table.set_index("case")
-    assert table["status"].to_dict() == {
-        "small": "ok",
-        "large": "ok",
-        "raises": "error",
-        "diverges": "diverged",
-    }
+    assert table["status"].to_dict() == {"small": "ok", "raises": "error"}
     assert "stand-in session failed on purpose" in table.loc["raises", "reason"]
-    assert table.loc["diverges", "reason"].startswith(
-        "metrics.passes.-1.position_rms_m is nan"
-    )
-    assert table["success"].to_dict() == {
-        "small": True,
-        "large": False,
-        "raises": False,
-        "diverges": False,
-    }
+    assert table["success"].to_dict() == {"small": True, "raises": False}
     # Metrics flattened by dotted path, the spec's under its own name, and
     # the echoed scenario left out; exact: JSON carries the doubles as is.
     assert table.loc["small", "metrics.passes.-1.position_rms_m"] == 0.005
-    assert table.loc["large", "metrics.passes.0.position_rms_m"] == 0.04
+    assert table.loc["small", "metrics.passes.0.position_rms_m"] == 0.01
     assert table.loc["small", "metrics.passes.1.direction_changes"] == 2
     assert not any(column.startswith("metrics.scenario") for column in table)
     assert set(table["worker"]) <= set(client.scheduler_info()["workers"])
@@ -132,14 +120,14 @@ def test_tiny_sweep_records_every_outcome(tmp_path, client):
     for case, row in table.iterrows():
         folder = tmp_path / "out" / "runs" / row["run_id"]
         assert (folder / "scenario.yaml").is_file()
-        assert (folder / "metrics.json").is_file() == (case != "raises")
+        assert (folder / "metrics.json").is_file() == (case == "small")
         assert (folder / "error.txt").is_file() == (case == "raises")
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["success"]["successes"] == 1 and summary["success"]["runs"] == 4
-    assert summary["success"]["interval"] == pytest.approx(wilson_interval(1, 4))
-    # Over the completed runs only: (0.005 + 0.02) / 2.
+    assert summary["success"]["successes"] == 1 and summary["success"]["runs"] == 2
+    assert summary["success"]["interval"] == pytest.approx(wilson_interval(1, 2))
+    # Over the completed run only.
     mean = summary["metrics"]["passes.-1.position_rms_m"]
-    assert (mean["runs"], mean["mean"]) == (2, pytest.approx(0.0125, abs=1e-15))
+    assert (mean["runs"], mean["mean"]) == (1, 0.005)
     assert "| small | 1 | 1 | 1.000 |" in (tmp_path / "out" / "summary.md").read_text()
     figures = {path.name for path in (tmp_path / "out" / "figures").iterdir()}
     assert {"success_case.png", "success_case.pdf"} <= figures
@@ -148,19 +136,35 @@ def test_tiny_sweep_records_every_outcome(tmp_path, client):
 
 
 @pytest.mark.slow
-def test_a_run_past_its_timeout_is_killed_and_recorded(tmp_path, client):
+def test_timed_out_and_diverged_runs_are_recorded(tmp_path, client):
     spec = stand_in_spec(
         tmp_path,
-        {"hangs": {"offset_middle_deg": sweep_cases.HANGS_DEG}},
-        timeout_s=3,
+        {
+            "hangs": {"offset_middle_deg": sweep_cases.HANGS_DEG},
+            "diverges": {"offset_middle_deg": sweep_cases.DIVERGES_DEG},
+        },
+        timeout_s=20,
     )
     outcome = run_sweep(spec, tmp_path / "out", client=client, runner=STAND_IN)
-    (row,) = outcome.table.to_dict("records")
-    assert row["status"] == "timeout"
-    assert "passed its timeout of 3 s" in row["reason"]
+    table = outcome.table.set_index("case")
+    assert table["status"].to_dict() == {"hangs": "timeout", "diverges": "diverged"}
+    assert "passed its timeout of 20 s" in table.loc["hangs", "reason"]
     # The task returned at its timeout, not after the hour the run sleeps.
-    assert 3.0 <= row["wall_time_s"] < 30.0
+    assert 20.0 <= table.loc["hangs", "wall_time_s"] < 60.0
+    # The NaN came through metrics.json; the spec's metric is named first.
+    assert table.loc["diverges", "reason"] == (
+        "metrics.passes.-1.position_rms_m is nan"
+    )
     assert leftover_children() == []
+    # A timeout is the machine's outcome, not the scenario's: run again.
+    again = run_sweep(
+        dataclasses.replace(spec, timeout_s=3.0),
+        tmp_path / "out",
+        client=client,
+        runner=STAND_IN,
+    )
+    assert (again.executed, again.skipped) == (1, 1)
+    assert "passed its timeout of 3 s" in again.table["reason"].iloc[0]
 
 
 @pytest.mark.slow

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from kinrefine.analysis.sweep import classify_metrics, flatten_metrics
 from kinrefine.analysis.sweep_spec import (
     SweepSpecError,
     is_success,
@@ -154,6 +155,32 @@ def test_a_slice_keeps_the_runs_and_their_keys():
         select_runs(whole, ["kappa=1"])
     with pytest.raises(SweepSpecError, match="matches no run"):
         select_runs(whole, ["variant=b"])
+
+
+def test_completed_runs_are_classified_from_their_metrics():
+    dut = spec(metrics=["passes.-1.e"], success={"metric": "passes.-1.e", "max": 2})
+    ok = classify_metrics(dut, {"passes": [{"e": 3.0}, {"e": 1.0}], "f": True})
+    assert ok == (
+        "ok",
+        "",
+        {
+            "metrics.passes.0.e": 3.0,
+            "metrics.passes.1.e": 1.0,
+            "metrics.f": True,
+            "metrics.passes.-1.e": 1.0,
+        },
+        True,
+    )
+    status, reason, _, success = classify_metrics(
+        dut, {"passes": [{"e": 1.0}], "x": {"y": math.inf}}
+    )
+    assert (status, reason, success) == ("diverged", "metrics.x.y is inf", False)
+    status, reason, _, _ = classify_metrics(dut, {"passes": []})
+    assert (status, reason) == ("error", "metric 'passes.-1.e': no '-1' there")
+    # The echo of the scenario is not a metric.
+    assert flatten_metrics({"scenario": {"gamma": 1.0}, "a": [1, None, "x"]}) == {
+        "metrics.a.0": 1
+    }
 
 
 def test_metric_paths_and_success():
