@@ -54,11 +54,11 @@ def plot_success_rate(
         axes.tick_params(axis="x", labelrotation=30 if len(levels) > 4 else 0)
         axes.set_xlabel(factor)
         axes.set_ylabel("success rate (95 % Wilson)")
-        axes.set_ylim(-0.03, 1.03)
+        axes.set_ylim(-0.03, 1.12)
         for x, entry in zip(positions, levels):
             axes.annotate(
                 f"{entry['successes']}/{entry['runs']}",
-                (x, 1.0),
+                (x, 1.05),
                 ha="center",
                 va="bottom",
                 fontsize=6,

@@ -172,6 +172,7 @@ def spec_from_document(document, path) -> SweepSpec:
         raise fail("the key 'scenario' is required (a kind, shipped name or file)")
     kind, base = _base_document(document["scenario"], path, fail)
     _apply(base[kind], _mapping(document.get("base", {}), "base", fail), "base", fail)
+    base = scenario_from_document(base, f"{path}, scenario and base")
     factors = _factors(document.get("factors", {}), fail)
     samples = document.get("samples")
     randoms = [factor for factor in factors if factor.random is not None]
@@ -189,7 +190,7 @@ def spec_from_document(document, path) -> SweepSpec:
     if not isinstance(seed_key, str):
         raise fail(f"seed_key: expected a dotted scenario key, got {seed_key!r}")
     seeds = _seeds(document.get("seeds"), fail)
-    if seeds is not None and not _has_key(base, kind, seed_key):
+    if seeds is not None and not _has_key(base, seed_key):
         raise fail(
             f"seeds: the {kind} scenario has no seed key {seed_key!r} "
             "(seed_key names it)"
@@ -359,8 +360,8 @@ def _apply(fields: dict, settings: dict, where: str, fail) -> None:
         level[parts[-1]] = value
 
 
-def _has_key(base: dict, kind: str, key: str) -> bool:
-    value = scenario_from_document(base, f"scenario {kind}")
+def _has_key(scenario, key: str) -> bool:
+    value = scenario
     for part in key.split("."):
         names = [] if not dataclasses.is_dataclass(value) else dataclasses.fields(value)
         if part not in {item.name for item in names}:
@@ -535,13 +536,15 @@ def _expand(path, kind, base, factors, samples, spec_seed, seeds, seed_key, fail
                 settings.update(factor.levels[chosen[factor.name]])
         if seed is not None:
             settings[seed_key] = seed
-        document = json.loads(json.dumps(base))
+        # Only the run's own keys: the base scenario, validated once, holds
+        # the rest (a whole scenario file a run would cost its YAML twice).
+        document = {kind: {}}
         _apply(document[kind], settings, f"run {index}", fail)
         label = ", ".join(f"{k}={_label(v)}" for k, v in chosen.items())
         if seed is not None:
             label = f"{label}, seed={seed}" if label else f"seed={seed}"
         source = f"{path}, run {index} ({label})" if label else f"{path}, run {index}"
-        scenario = scenario_from_document(document, source)
+        scenario = scenario_from_document(document, source, defaults=base)
         identifier = run_id(kind, scenario, seed)
         if identifier in seen:
             raise fail(

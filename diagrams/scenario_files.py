@@ -145,18 +145,22 @@ def load_scenario(path):
     return _load_document(document, path, filename=str(path))
 
 
-def scenario_from_document(document, source: str):
+def scenario_from_document(document, source: str, defaults=None):
     """A scenario from a parsed scenario file, ``{kind: {field: value}}``.
 
     Validated as :func:`load_scenario` validates a file (the same checks and
     messages); ``source`` stands for the file's name in the messages, e.g.
-    ``"study.yaml, run 3"``.  For callers that build scenarios from pieces,
-    as a sweep applies its factors to a base scenario file.
+    ``"study.yaml, run 3"``.  Keys left out keep those of ``defaults``, a
+    scenario of the document's kind (default: the kind's dataclass
+    defaults, as for a file).  For callers that build scenarios from
+    pieces, as a sweep applies each run's factors to its base scenario.
     """
-    return _load_document(copy.deepcopy(document), source, filename=None)
+    return _load_document(
+        copy.deepcopy(document), source, filename=None, defaults=defaults
+    )
 
 
-def _load_document(document, path, filename):
+def _load_document(document, path, filename, defaults=None):
     kinds = ", ".join(SCENARIO_KINDS)
     if not isinstance(document, dict) or len(document) != 1:
         found = list(document) if isinstance(document, dict) else type(document)
@@ -173,6 +177,8 @@ def _load_document(document, path, filename):
             f"expected one of {kinds}{hint}"
         )
     schema = scenario_schema(kind)
+    if defaults is not None and not isinstance(defaults, schema):
+        raise TypeError(f"defaults of a {kind} document must be a {schema.__name__}")
     mirror = _mirror(schema)
     _check_against_schema(document[kind], mirror, kind, path)
     source = {"filename": filename} if filename else {"data": yaml_dump(document)}
@@ -180,7 +186,7 @@ def _load_document(document, path, filename):
         loaded = yaml_load_typed(
             schema=mirror,
             child_name=kind,
-            defaults=_to_mirror(schema()),
+            defaults=_to_mirror(schema() if defaults is None else defaults),
             **source,
         )
     except (RuntimeError, ValueError, TypeError, AssertionError) as error:

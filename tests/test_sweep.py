@@ -101,7 +101,9 @@ def test_tiny_sweep_records_each_run(tmp_path, client):
             "raises": {"offset_middle_deg": sweep_cases.RAISES_DEG},
         },
     )
-    outcome = run_sweep(spec, tmp_path / "out", client=client, runner=STAND_IN)
+    # By address, as ``--scheduler``: a client of its own on the cluster.
+    address = client.scheduler.address
+    outcome = run_sweep(spec, tmp_path / "out", scheduler=address, runner=STAND_IN)
     assert (outcome.executed, outcome.skipped) == (2, 0)
     table = pd.read_parquet(tmp_path / "out" / "results.parquet")
     assert table["run_id"].tolist() == [run.run_id for run in spec.runs]
