@@ -77,7 +77,12 @@ def factor_levels(table, factor) -> list[tuple[str, np.ndarray]]:
             for b in range(RANDOM_BINS)
             if np.any(index == b)
         ]
-    labels = column.astype(str).to_numpy()
+    if column.dtype.kind == "f":
+        # 0.30000000000000004 of a linspace reads 0.3; six digits keep the
+        # levels of any grid a spec writes apart.
+        labels = np.array([f"{value:.6g}" for value in column])
+    else:
+        labels = column.astype(str).to_numpy()
     ordered = list(dict.fromkeys(labels))
     return [(label, labels == label) for label in ordered]
 

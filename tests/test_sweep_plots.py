@@ -35,9 +35,9 @@ def test_success_heat_map_and_distribution_are_drawn(tmp_path):
     summary = summarize(spec, table)
     levels = summary["factors"]["gamma"]
     assert [(e["level"], e["runs"]) for e in levels] == [
-        ("1.0", 4),
-        ("2.0", 4),
-        ("3.0", 4),
+        ("1", 4),
+        ("2", 4),
+        ("3", 4),
     ]
     # Runs 0, 3, 6, 9 fail: at gamma = 1 (runs 0, 1, 6, 7) that is 0 and 6.
     assert levels[0]["successes"] == 2
