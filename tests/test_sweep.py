@@ -20,6 +20,7 @@ import pytest
 import sweep_cases
 from distributed import Client, LocalCluster
 
+from kinrefine.analysis import sweep as sweep_module
 from kinrefine.analysis.sweep import SweepProgress, run_sweep
 from kinrefine.analysis.sweep_spec import load_spec, spec_from_document
 from kinrefine.analysis.sweep_summary import wilson_interval
@@ -260,6 +261,19 @@ def test_a_bad_spec_is_refused_before_any_run(tmp_path, capsys):
     assert "kinrefine sweep: error:" in error
     assert "unknown key point.operator.noise_sed" in error
     assert not (tmp_path / "out").exists()
+
+
+def test_ctrl_c_ends_the_command_with_130_and_says_how_to_resume(
+    tmp_path, capsys, monkeypatch
+):
+    def interrupted(*args, **keys):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep_module, "run_sweep", interrupted)
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("scenario: point\nseeds: 2\n")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 130
+    assert "the same command resumes" in capsys.readouterr().err
 
 
 def test_progress_line_counts_failures_and_gives_an_eta():
