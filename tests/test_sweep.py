@@ -8,6 +8,7 @@ runs real point sessions through ``kinrefine sweep``.
 """
 
 import dataclasses
+import inspect
 import io
 import json
 import os
@@ -22,9 +23,11 @@ from distributed import Client, LocalCluster
 
 from kinrefine.analysis import sweep as sweep_module
 from kinrefine.analysis.sweep import SweepProgress, run_sweep
+from kinrefine.analysis.sweep_child import SCENARIO_RUNNERS, resolve_runner
 from kinrefine.analysis.sweep_spec import load_spec, spec_from_document
 from kinrefine.analysis.sweep_summary import wilson_interval
 from kinrefine.cli import main
+from kinrefine.diagrams.scenario_files import SCENARIO_KINDS
 
 STAND_IN = "sweep_cases:stand_in_session"
 TESTS = Path(__file__).resolve().parent
@@ -285,6 +288,16 @@ def test_progress_line_counts_failures_and_gives_an_eta():
     assert dut.stream.getvalue() == ""
     # 2 runs in 30 s, 6 to go: 90 s.
     assert dut.line() == "sweep: 4/10 runs, 2 from before, 1 failed, ETA 1 min 30 s"
+
+
+def test_every_scenario_kind_has_a_sweep_runner():
+    assert set(SCENARIO_RUNNERS) == set(SCENARIO_KINDS)
+    for kind, name in SCENARIO_RUNNERS.items():
+        runner = resolve_runner(name)
+        # run(scenario) with everything else defaulted, as the child calls it.
+        parameters = list(inspect.signature(runner).parameters.values())
+        assert parameters[0].kind is inspect.Parameter.POSITIONAL_OR_KEYWORD, kind
+        assert all(p.default is not inspect.Parameter.empty for p in parameters[1:])
 
 
 SHIPPED_RUNS = {
