@@ -133,6 +133,7 @@ def run_sweep(
                 ): run
                 for run in pending
             }
+            progress.draw()
             try:
                 for future in as_completed(futures):
                     run = futures.pop(future)
@@ -336,8 +337,12 @@ class SweepProgress:
         return ", ".join(parts)
 
     def update(self, failed: bool) -> None:
+        """Count a run that ended, and redraw."""
         self.done += 1
         self.failed += int(failed)
+        self.draw()
+
+    def draw(self) -> None:
         if self.enabled:
             line = self.line()
             self.stream.write("\r" + line.ljust(self.width))

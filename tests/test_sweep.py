@@ -279,7 +279,7 @@ def test_ctrl_c_ends_the_command_with_130_and_says_how_to_resume(
     assert "the same command resumes" in capsys.readouterr().err
 
 
-def test_progress_line_counts_failures_and_gives_an_eta():
+def test_progress_line_counts_failures_and_gives_an_eta(monkeypatch):
     clock = iter([0.0, 30.0])
     dut = SweepProgress(10, 2, stream=io.StringIO(), clock=lambda: next(clock))
     assert not dut.enabled  # not a terminal
@@ -288,6 +288,18 @@ def test_progress_line_counts_failures_and_gives_an_eta():
     assert dut.stream.getvalue() == ""
     # 2 runs in 30 s, 6 to go: 90 s.
     assert dut.line() == "sweep: 4/10 runs, 2 from before, 1 failed, ETA 1 min 30 s"
+    # On a terminal (and not in CI): one line, redrawn in place.
+    monkeypatch.delenv("CI", raising=False)
+    clock = iter([0.0, 10.0, 10.0])
+    terminal = io.StringIO()
+    terminal.isatty = lambda: True
+    dut = SweepProgress(3, 0, stream=terminal, clock=lambda: next(clock))
+    dut.draw()
+    dut.update(failed=False)
+    dut.close()
+    assert terminal.getvalue() == (
+        "\rsweep: 0/3 runs, 0 failed\rsweep: 1/3 runs, 0 failed, ETA 20 s\n"
+    )
 
 
 def test_every_scenario_kind_has_a_sweep_runner():
