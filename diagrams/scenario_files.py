@@ -54,7 +54,7 @@ import types
 import typing
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
 from kinrefine.systems.files import atomic_write_text
 
@@ -142,6 +142,25 @@ def load_scenario(path):
         document = yaml_load(filename=str(path))
     except Exception as error:
         raise ScenarioFileError(f"{path}: not valid YAML: {error}") from error
+    return _load_document(document, path, filename=str(path))
+
+
+def scenario_from_document(document, source: str, defaults=None):
+    """A scenario from a parsed scenario file, ``{kind: {field: value}}``.
+
+    Validated as :func:`load_scenario` validates a file (the same checks and
+    messages); ``source`` stands for the file's name in the messages, e.g.
+    ``"study.yaml, run 3"``.  Keys left out keep those of ``defaults``, a
+    scenario of the document's kind (default: the kind's dataclass
+    defaults, as for a file).  For callers that build scenarios from
+    pieces, as a sweep applies each run's factors to its base scenario.
+    """
+    return _load_document(
+        copy.deepcopy(document), source, filename=None, defaults=defaults
+    )
+
+
+def _load_document(document, path, filename, defaults=None):
     kinds = ", ".join(SCENARIO_KINDS)
     if not isinstance(document, dict) or len(document) != 1:
         found = list(document) if isinstance(document, dict) else type(document)
@@ -158,14 +177,17 @@ def load_scenario(path):
             f"expected one of {kinds}{hint}"
         )
     schema = scenario_schema(kind)
+    if defaults is not None and not isinstance(defaults, schema):
+        raise TypeError(f"defaults of a {kind} document must be a {schema.__name__}")
     mirror = _mirror(schema)
     _check_against_schema(document[kind], mirror, kind, path)
+    source = {"filename": filename} if filename else {"data": yaml_dump(document)}
     try:
         loaded = yaml_load_typed(
             schema=mirror,
-            filename=str(path),
             child_name=kind,
-            defaults=_to_mirror(schema()),
+            defaults=_to_mirror(schema() if defaults is None else defaults),
+            **source,
         )
     except (RuntimeError, ValueError, TypeError, AssertionError) as error:
         # _check_against_schema follows Drake's rules, so this is a case it
@@ -652,6 +674,7 @@ __all__ = [
     "format_scenario",
     "load_scenario",
     "resolve_scenario_path",
+    "scenario_from_document",
     "scenario_kind",
     "scenario_schema",
     "shipped_scenarios",
