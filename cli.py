@@ -56,8 +56,34 @@ def _add_gain_arguments(parser):
 
 
 def _fit(demo, args):
-    from kinrefine.systems.cdmp import CartesianDmp
+    from kinrefine.systems.cdmp import (
+        ALPHA_S_MAX,
+        CONTROL_TIME_STEP,
+        STEP_LIMIT,
+        CartesianDmp,
+        DmpGains,
+        max_step_nu,
+    )
 
+    if args.kernels < 2:
+        raise ValueError(f"--kernels must be at least 2, got {args.kernels}")
+    beta_z = args.alpha_z / 4.0 if args.beta_z is None else args.beta_z
+    gains = DmpGains(alpha_z=args.alpha_z, beta_z=beta_z, alpha_s=args.alpha_s)
+    if gains.alpha_s > ALPHA_S_MAX:
+        raise ValueError(
+            f"--alpha-s must be at most {ALPHA_S_MAX:g} (the end phase exp(-alpha_s) "
+            f"underflows), got {args.alpha_s:g}"
+        )
+    tau = float(demo.t[-1] - demo.t[0])
+    # Refused before the fit: gains whose 1 kHz step cannot integrate the
+    # fitted policy at nu = 1 (a policy that is refused anyway, by name).
+    if tau > 0.0 and max_step_nu(gains, tau, CONTROL_TIME_STEP) < 1.0:
+        raise ValueError(
+            f"--alpha-z {args.alpha_z:g} / --beta-z {beta_z:g}: the CDMP's "
+            f"{CONTROL_TIME_STEP * 1e3:g} ms step is unstable for tau = {tau:g} s "
+            f"(nu dt |lambda| / tau > {STEP_LIMIT:g}); take alpha_z <= "
+            f"{2.0 * STEP_LIMIT * tau / CONTROL_TIME_STEP:.3g} at beta_z = alpha_z / 4"
+        )
     return CartesianDmp.fit(
         demo.t,
         demo.p,
@@ -92,6 +118,26 @@ def _write_rollout(
 
 
 def command_demo(args) -> int:
+    from kinrefine.systems.output_folder import staged_output
+
+    with staged_output(args.out, "demo") as staged:
+        summary, written, report = _demo_into(staged.path, args)
+    num_kernels, error, deviation, schedule = report
+    print(f"fitted the bundled demonstration with N = {num_kernels} kernels")
+    _print_reproduction(error)
+    print(
+        f"rollout {schedule}: {summary['direction_changes']} direction changes, "
+        f"max deviation from the demonstrated path "
+        f"{deviation.position_max * 1e3:.4f} mm / "
+        f"{np.degrees(deviation.orientation_max):.4f} deg"
+    )
+    for path in written:
+        print(f"wrote {staged.final(path)}")
+    return 0
+
+
+def _demo_into(out: Path, args):
+    """Write the demo's files into ``out``: (summary, written, what to report)."""
     from kinrefine.analysis.metrics import path_deviation, reproduction_error
     from kinrefine.models.demonstrations import (
         peg_in_hole_approach,
@@ -101,7 +147,6 @@ def command_demo(args) -> int:
     from kinrefine.systems.policy_file import save_policy
     from kinrefine.systems.schedules import PiecewiseConstantNu
 
-    out = Path(args.out)
     demo = peg_in_hole_approach()
     written = [write_demonstration_csv(out / "demonstration.csv", demo)]
     dmp = _fit(demo, args)
@@ -130,37 +175,36 @@ def command_demo(args) -> int:
     written.append(
         atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     )
-    print(f"fitted the bundled demonstration with N = {dmp.num_kernels} kernels")
-    _print_reproduction(error)
-    print(
-        f"rollout {schedule}: {summary['direction_changes']} direction changes, "
-        f"max deviation from the demonstrated path "
-        f"{deviation.position_max * 1e3:.4f} mm / "
-        f"{np.degrees(deviation.orientation_max):.4f} deg"
-    )
-    for path in written:
-        print(f"wrote {path}")
-    return 0
+    return summary, written, (dmp.num_kernels, error, deviation, schedule)
 
 
 def command_fit(args) -> int:
     from kinrefine.analysis.metrics import reproduction_error
     from kinrefine.models.demonstrations import read_demonstration_csv
+    from kinrefine.systems.output_folder import check_not_an_input, check_output_file
     from kinrefine.systems.policy_file import save_policy
 
+    check_not_an_input(args.output, [args.demonstration], "-o/--output")
+    check_output_file(args.output, "-o/--output")
     demo = read_demonstration_csv(args.demonstration)
     dmp = _fit(demo, args)
+    # save_policy checks the policy in full before it writes: a fit that
+    # cannot run never replaces an existing file.
     path = save_policy(args.output, dmp, metadata={"source": str(args.demonstration)})
-    if np.allclose(np.diff(demo.t), np.mean(np.diff(demo.t)), rtol=1e-6):
+    step = float(np.mean(np.diff(demo.t)))
+    uniform = np.allclose(np.diff(demo.t), step, rtol=1e-6)
+    if uniform and dmp.max_step_nu(step) >= 1.0:
         _print_reproduction(reproduction_error(dmp, demo.t, demo.p, demo.q))
     print(f"wrote {path}")
     return 0
 
 
 def command_rollout(args) -> int:
+    from kinrefine.systems.output_folder import check_output_folder, staged_output
     from kinrefine.systems.policy_file import load_policy
     from kinrefine.systems.schedules import PiecewiseConstantNu
 
+    check_output_folder(args.out)
     dmp = load_policy(args.policy)
     schedule = PiecewiseConstantNu.parse(args.nu)
     duration = args.duration
@@ -168,9 +212,13 @@ def command_rollout(args) -> int:
         if len(schedule.values) > 1 or schedule.values[0] == 0.0:
             raise ValueError("--duration is required for a nu schedule or nu = 0")
         duration = dmp.tau / abs(schedule.values[0])
-    _, written = _write_rollout(dmp, schedule, args.dt, duration, Path(args.out))
+    # Refused here, before the folder is staged: a step the CDMP cannot
+    # integrate, or more steps than a rollout takes.
+    dmp.check_rollout(args.dt, max(abs(v) for v in schedule.values), duration)
+    with staged_output(args.out, "rollout", inputs=[args.policy]) as staged:
+        _, written = _write_rollout(dmp, schedule, args.dt, duration, staged.path)
     for path in written:
-        print(f"wrote {path}")
+        print(f"wrote {staged.final(path)}")
     return 0
 
 
@@ -197,7 +245,25 @@ SCENARIO_NAMES = (
 
 
 def command_simulate(args) -> int:
+    from kinrefine.systems.output_folder import check_output_folder, staged_output
+
+    # What can be refused from the command line alone is refused before the
+    # scenario modules (pydrake) load.
+    check_output_folder(args.out)
+    if args.scenario_file is None:
+        if args.scenario is None:
+            raise ValueError(
+                f"give a scenario name ({', '.join(SCENARIO_NAMES)}) or --scenario FILE"
+            )
+        if args.scenario not in SCENARIO_NAMES:
+            raise ValueError(
+                f"scenario must be one of {', '.join(SCENARIO_NAMES)}, "
+                f"got {args.scenario!r}"
+            )
+        _check_simulate_flags(args.scenario, args)
+
     from kinrefine.diagrams.point_refinement import PointScenario
+    from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 
     if args.scenario_file is not None:
         from kinrefine.diagrams.scenario_files import (
@@ -213,24 +279,46 @@ def command_simulate(args) -> int:
                 f"the scenario file {args.scenario_file} is a {kind!r} scenario, "
                 f"not {args.scenario!r}"
             )
-    elif args.scenario is None:
-        raise ValueError(
-            f"give a scenario name ({', '.join(SCENARIO_NAMES)}) or --scenario FILE"
-        )
     elif args.scenario in ROBOT_SCENARIOS:
         kind = args.scenario
         scenario = _robot_module(kind)[1]()
-    elif args.scenario == "point":
+    else:
         kind = "point"
         scenario = PointScenario(variant=args.variant or "a")
-    else:
-        raise ValueError(
-            f"scenario must be one of {', '.join(SCENARIO_NAMES)}, "
-            f"got {args.scenario!r}"
-        )
+    _check_simulate_flags(kind, args)
     if kind in ROBOT_SCENARIOS:
-        return _simulate_robot(kind, _robot_scenario_options(scenario, args), args)
-    return _simulate_point(_with_overrides(scenario, args), args)
+        scenario = _robot_scenario_options(scenario, args)
+    else:
+        scenario = _with_overrides(scenario, args)
+    check_scenario_bounds(scenario, kind)
+    # The folder is checked (and staged) before anything is simulated.
+    with staged_output(args.out, "simulate", inputs=_inputs(args)) as staged:
+        if kind in ROBOT_SCENARIOS:
+            written = _simulate_robot(kind, scenario, args, staged.path)
+        else:
+            written = _simulate_point(scenario, args, staged.path)
+    for path in written:
+        print(f"wrote {staged.final(path)}")
+    return 0
+
+
+def _inputs(args) -> list:
+    return [] if args.scenario_file is None else [args.scenario_file]
+
+
+def _check_simulate_flags(kind, args) -> None:
+    """A flag that does not apply to scenario ``kind`` is an error."""
+    if args.replay_fps is not None and not args.replay:
+        raise ValueError("--replay-fps applies only with --replay")
+    if args.no_batch and kind in ROBOT_SCENARIOS:
+        raise ValueError(
+            "--no-batch: only the point scenario runs the batch-regression baseline"
+        )
+    if args.variant is not None and kind in ROBOT_SCENARIOS:
+        raise ValueError(
+            "--variant: the robot scenarios have their own variant "
+            "(panda-pih, panda-grinding: a; ur10-assembly: b; dual-lwr-poles: c)"
+        )
 
 
 def _with_overrides(scenario, args):
@@ -245,8 +333,6 @@ def _with_overrides(scenario, args):
     if args.learning_fraction is not None:
         changes["learning_fraction"] = args.learning_fraction
     if args.passes is not None:
-        if args.passes < 0:
-            raise ValueError(f"--passes must be >= 0, got {args.passes}")
         changes["passes"] = scenario.passes[: args.passes]
     if args.no_velocity_pass:
         changes["velocity_profile"] = []
@@ -269,7 +355,8 @@ def point_batch_baselines(result) -> dict:
     return batch
 
 
-def _simulate_point(scenario, args) -> int:
+def _simulate_point(scenario, args, out: Path) -> list:
+    """Run the point scenario; write its files into ``out``; the paths."""
     from kinrefine.analysis.progress import ProgressReporter
     from kinrefine.analysis.refinement_plots import (
         plot_batch_against_recursive,
@@ -285,7 +372,6 @@ def _simulate_point(scenario, args) -> int:
     from kinrefine.diagrams.scenario_files import dump_scenario
     from kinrefine.systems.policy_file import save_policy
 
-    out = Path(args.out)
     variant = scenario.variant
     with ProgressReporter(f"point {variant}", quiet=args.quiet) as progress:
         result = run_point_refinement(scenario, progress=progress)
@@ -306,12 +392,10 @@ def _simulate_point(scenario, args) -> int:
     if args.replay:
         from kinrefine.analysis.replay import write_point_replay
 
-        replay = write_point_replay(result, out / "replay.html", fps=args.replay_fps)
+        fps = _replay_fps(args)
+        replay = write_point_replay(result, out / "replay.html", fps=fps)
         written.append(replay)
-        print(
-            f"replay at {args.replay_fps:g} fps: "
-            f"{replay.stat().st_size / 1e6:.1f} MB ({replay})"
-        )
+        print(f"replay at {fps:g} fps: {replay.stat().st_size / 1e6:.1f} MB ({replay})")
     if len(metrics["passes"]) < 2:
         raise ValueError("the session ended before its first pass was complete")
     first, last = metrics["passes"][0], metrics["passes"][-1]
@@ -325,9 +409,15 @@ def _simulate_point(scenario, args) -> int:
         f"{len(metrics['passes']) - 1} passes; realtime factor "
         f"{metrics['simulation']['realtime_factor']:.2f}"
     )
-    for path in written:
-        print(f"wrote {path}")
-    return 0
+    return written
+
+
+def _replay_fps(args) -> float:
+    return DEFAULT_REPLAY_FPS if args.replay_fps is None else args.replay_fps
+
+
+DEFAULT_REPLAY_FPS = 15.0
+"""Frames per second of ``--replay`` unless ``--replay-fps`` says."""
 
 
 ROBOT_SCENARIOS = {
@@ -366,7 +456,7 @@ def _robot_module(kind):
     return module, getattr(module, class_name), getattr(module, runner)
 
 
-def _simulate_robot(kind, scenario, args) -> int:
+def _simulate_robot(kind, scenario, args, out: Path) -> list:
     """Run a robot scenario: scenario.yaml, metrics, figures and, with
     ``--replay``, the Meshcat replay (OUT/replay.html).  Progress goes to
     the terminal (not with ``--quiet``, in CI or off a terminal)."""
@@ -378,31 +468,29 @@ def _simulate_robot(kind, scenario, args) -> int:
     # Rebuilt, so that the dataclass validates the flags' changes.
     scenario = dataclasses.replace(scenario)
     module, _, runner = _robot_module(kind)
-    out = Path(args.out)
     with ProgressReporter(kind, quiet=args.quiet) as progress:
         result = runner(scenario, progress=progress)
     written = [dump_scenario(scenario, out / "scenario.yaml")]
     if args.replay:
         from kinrefine.analysis.replay import write_robot_replay
 
-        replay, statistics = write_robot_replay(
-            result, out / "replay.html", fps=args.replay_fps
-        )
+        fps = _replay_fps(args)
+        replay, statistics = write_robot_replay(result, out / "replay.html", fps=fps)
         written.append(replay)
         print(
-            f"replay at {args.replay_fps:g} fps: {statistics['frames']} frames, "
+            f"replay at {fps:g} fps: {statistics['frames']} frames, "
             f"{replay.stat().st_size / 1e6:.1f} MB, built in "
             f"{statistics['seconds']:.1f} s ({replay})"
         )
+    written = [*written, *module.write_outputs(result, out)]
     if kind == "panda-pih":
-        return _report_panda_pih(result, module.write_outputs, written, args)
-    return _report_robot_scenario(
-        kind, result, module.write_outputs, args, written=written
-    )
+        _report_panda_pih(result)
+    else:
+        _report_robot_scenario(kind, result)
+    return written
 
 
-def _report_panda_pih(result, write_outputs, written, args) -> int:
-    written = [*written, *write_outputs(result, Path(args.out))]
+def _report_panda_pih(result) -> None:
     metrics = result.metrics
     first, last = metrics["passes"][0], metrics["passes"][-1]
     replay = metrics["final_replay"]
@@ -415,9 +503,6 @@ def _report_panda_pih(result, write_outputs, written, args) -> int:
         f" {'success' if replay['success'] else 'failure'}; realtime factor "
         f"{metrics['simulation']['realtime_factor']:.2f}"
     )
-    for path in written:
-        print(f"wrote {path}")
-    return 0
 
 
 def _robot_scenario_options(scenario, args):
@@ -425,15 +510,8 @@ def _robot_scenario_options(scenario, args):
     if args.learning_fraction is not None:
         scenario.learning_fraction = args.learning_fraction
     if args.passes is not None:
-        if args.passes < 0:
-            raise ValueError(f"--passes must be >= 0, got {args.passes}")
         scenario.passes = scenario.passes[: args.passes]
     # A flag the scenario has no use for is an error, not silently dropped.
-    if getattr(args, "variant", None) is not None:
-        raise ValueError(
-            "--variant: the robot scenarios have their own variant "
-            "(panda-pih, panda-grinding: a; ur10-assembly: b; dual-lwr-poles: c)"
-        )
     if args.no_velocity_pass:
         if not hasattr(scenario, "velocity_profile"):
             raise ValueError("--no-velocity-pass: this scenario has no velocity pass")
@@ -447,16 +525,12 @@ def _robot_scenario_options(scenario, args):
     return scenario
 
 
-def _report_robot_scenario(name, result, write_outputs, args, written=()) -> int:
-    written = [*written, *write_outputs(result, Path(args.out))]
+def _report_robot_scenario(name, result) -> None:
     passes = result.metrics["passes"]
     print(
         f"{name}: position RMS {passes[0]['position_rms_m'] * 1e3:.2f} -> "
         f"{passes[-1]['position_rms_m'] * 1e3:.2f} mm over {len(passes) - 1} passes"
     )
-    for path in written:
-        print(f"wrote {path}")
-    return 0
 
 
 def command_bench(args) -> int:
@@ -489,12 +563,24 @@ def _positive_int(text: str) -> int:
 
 def _positive_float(text: str) -> float:
     value = float(text)
-    if not value > 0.0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    if not (value > 0.0 and np.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be positive and finite, got {text}")
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
+ANALYSIS_COMMANDS = {
+    "stability": "critical gain against environment stiffness (issue 5)",
+    "figures": "regenerate every figure from simulations (PDF and PNG)",
+}
+"""Subcommands whose parsers live in analysis modules that take seconds to
+import (pydrake, matplotlib): built only when the command line names them
+or asks for help, so that a refusal of another command's input is not
+kept waiting."""
+
+
+def build_parser(full: bool = True) -> argparse.ArgumentParser:
+    """The command line's parser; ``full=False`` registers the
+    :data:`ANALYSIS_COMMANDS` as names only (their options unparsed)."""
     parser = argparse.ArgumentParser(
         prog="kinrefine",
         description="Incremental policy refinement by kinesthetic guidance (Drake).",
@@ -554,7 +640,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-batch", action="store_true", help="skip the batch-regression baseline"
     )
     simulate.add_argument(
-        "--passes", type=int, default=None, help="run only the first N passes"
+        "--passes",
+        type=_positive_int,
+        default=None,
+        help="run only the first N passes (N >= 1)",
     )
     simulate.add_argument(
         "--no-velocity-pass", action="store_true", help="skip the velocity pass"
@@ -580,8 +669,9 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--replay-fps",
         type=_positive_float,
-        default=15.0,
-        help="frames per second of the replay (default 15; fewer, smaller file)",
+        default=None,
+        help="frames per second of the replay (default 15; fewer, smaller file); "
+        "only with --replay",
     )
     simulate.add_argument(
         "--quiet",
@@ -590,12 +680,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     simulate.set_defaults(run=command_simulate)
 
-    from kinrefine.analysis.stability_cli import add_stability_parser
+    if full:
+        from kinrefine.analysis.stability_cli import add_stability_parser
 
-    add_stability_parser(commands)
-    from kinrefine.analysis.figures import add_figures_parser
+        add_stability_parser(commands)
+        from kinrefine.analysis.figures import add_figures_parser
 
-    add_figures_parser(commands)
+        add_figures_parser(commands)
+    else:
+        for name, text in ANALYSIS_COMMANDS.items():
+            commands.add_parser(name, help=text)
     bench = commands.add_parser(
         "bench", help="per-step cost beside movement_primitives"
     )
@@ -620,12 +714,33 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    light = bool(argv) and argv[0] in ("demo", "fit", "rollout", "simulate", "bench")
+    args = build_parser(full=not light).parse_args(argv)
     try:
         return args.run(args)
-    except (ValueError, FileNotFoundError) as error:
-        print(f"kinrefine {args.command}: error: {error}", file=sys.stderr)
+    except (ValueError, OSError, RecursionError, ArithmeticError) as error:
+        print(f"kinrefine {args.command}: error: {_one_line(error)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # The output folder is staged: nothing of this run was kept.
+        print(f"kinrefine {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _one_line(error: BaseException) -> str:
+    """The error as one line; an OS error names its file, a numerical one
+    says so (the arguments were checked before the work, so it is a bug or
+    a case the checks do not know)."""
+    if isinstance(error, OSError) and error.filename is not None:
+        text = f"{error.filename}: {error.strerror or error}"
+    elif isinstance(error, RecursionError):
+        text = "input nested too deeply"
+    elif isinstance(error, ArithmeticError):
+        text = f"numerical failure ({type(error).__name__}: {error})"
+    else:
+        text = str(error)
+    return " ".join(text.split())
 
 
 if __name__ == "__main__":

@@ -91,6 +91,7 @@ from kinrefine.analysis.progress import (
     progress_wanted,
 )
 from kinrefine.systems.files import atomic_write_text
+from kinrefine.systems.output_folder import staged_output
 
 FIGURE_NAMES = (
     "pih_paths",
@@ -554,7 +555,10 @@ def add_figures_parser(subparsers):
 
 
 def command_figures(args) -> int:
-    report = make_figures(args.out, quick=args.quick, only=args.only, quiet=args.quiet)
+    with staged_output(args.out, "figures") as staged:
+        report = make_figures(
+            staged.path, quick=args.quick, only=args.only, quiet=args.quiet
+        )
     for figure in report["figures"]:
         print(
             f"{figure['name']}: {', '.join(figure['files'])} "

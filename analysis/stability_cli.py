@@ -113,6 +113,7 @@ from kinrefine.analysis.style import (
     save_figure,
 )
 from kinrefine.systems.files import atomic_write_bytes
+from kinrefine.systems.output_folder import check_output_folder, staged_output
 
 VARIANT_ROBOTS = {"a": ("panda", "lwr4"), "b": ("ur10",), "c": ("lwr4", "panda")}
 """The robots each variant can be run with; the first is the paper's."""
@@ -579,17 +580,17 @@ def command_scheduler_demo(args) -> int:
     if args.variant != "b" or args.robot not in (None, "ur10"):
         print("kinrefine stability: --scheduler-demo is variant b on the ur10")
         return 2
-    start = time.perf_counter()
-    report = scheduler_demo.scheduler_report(scheduler_demo.run_scheduler_demo())
-    report["seconds"] = time.perf_counter() - start
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(report, indent=1, allow_nan=True).replace("NaN", "null")
-    written = [atomic_write_bytes(out / "scheduler.json", text.encode())]
-    with paper_style():
-        written += scheduler_demo.plot_scheduler_demo(
-            report, out / "scheduler_stiffness_jump"
-        )
+    with staged_output(args.out, "stability --scheduler-demo") as staged:
+        start = time.perf_counter()
+        report = scheduler_demo.scheduler_report(scheduler_demo.run_scheduler_demo())
+        report["seconds"] = time.perf_counter() - start
+        out = staged.path
+        text = json.dumps(report, indent=1, allow_nan=True).replace("NaN", "null")
+        written = [atomic_write_bytes(out / "scheduler.json", text.encode())]
+        with paper_style():
+            written += scheduler_demo.plot_scheduler_demo(
+                report, out / "scheduler_stiffness_jump"
+            )
     scenario = report["scenario"]
     print(
         f"k_env {scenario['k_before']:.3g} -> {scenario['k_after']:.3g} N/m "
@@ -604,12 +605,14 @@ def command_stability(args) -> int:
     """Compute and write the report; 2 on a variant/robot mismatch."""
     if getattr(args, "scheduler_demo", False):
         return command_scheduler_demo(args)
+    check_output_folder(args.out)
     try:
         report = compute_stability_report(args.variant, args.robot, args.quick)
     except ValueError as error:
         print(f"kinrefine stability: {error}")
         return 2
-    written = write_stability_outputs(report, args.out)
+    with staged_output(args.out, "stability") as staged:
+        written = write_stability_outputs(report, staged.path)
     for name, loop in report["loops"].items():
         curve = _curve(loop["critical_gain"]["analytic"])
         print(

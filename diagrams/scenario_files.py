@@ -56,7 +56,9 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 
+from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.systems.files import atomic_write_text
+from kinrefine.systems.yaml_limits import MAX_BYTES, YamlLimitError, check_yaml_text
 
 SCENARIO_KINDS = {
     "point": "kinrefine.diagrams.point_refinement:PointScenario",
@@ -138,10 +140,15 @@ def load_scenario(path):
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no scenario file {str(path)!r}")
+    text = _read_text(path)
     try:
-        document = yaml_load(filename=str(path))
+        check_yaml_text(text, str(path))
+        document = yaml_load(data=text)
+    except YamlLimitError as error:
+        raise ScenarioFileError(str(error)) from None
     except Exception as error:
-        raise ScenarioFileError(f"{path}: not valid YAML: {error}") from error
+        message = " ".join(str(error).split())
+        raise ScenarioFileError(f"{path}: not valid YAML: {message}") from None
     kinds = ", ".join(SCENARIO_KINDS)
     if not isinstance(document, dict) or len(document) != 1:
         found = list(document) if isinstance(document, dict) else type(document)
@@ -163,7 +170,7 @@ def load_scenario(path):
     try:
         loaded = yaml_load_typed(
             schema=mirror,
-            filename=str(path),
+            data=text,
             child_name=kind,
             defaults=_to_mirror(schema()),
         )
@@ -171,7 +178,31 @@ def load_scenario(path):
         # _check_against_schema follows Drake's rules, so this is a case it
         # does not know; pass Drake's message on with the file's name.
         raise ScenarioFileError(f"{path}: {kind}: {error}") from error
-    return _from_mirror(loaded, schema, kind, path)
+    scenario = _from_mirror(loaded, schema, kind, path)
+    try:
+        check_scenario_bounds(scenario, kind)
+    except ValueError as error:
+        raise ScenarioFileError(f"{path}: {error}") from None
+    return scenario
+
+
+def _read_text(path: Path) -> str:
+    """The file's text; a file too large or not UTF-8 is refused by name."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_BYTES:
+            raise ScenarioFileError(
+                f"{path}: {size} bytes; a scenario file may hold at most {MAX_BYTES}"
+            )
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ScenarioFileError(
+            f"{path}: not UTF-8 text (byte {error.start}); a scenario file is YAML"
+        ) from None
+    except OSError as error:
+        raise ScenarioFileError(
+            f"{path}: cannot be read ({error.strerror or error})"
+        ) from None
 
 
 def dump_scenario(scenario, path) -> Path:

@@ -93,19 +93,36 @@ def read_demonstration_csv(path) -> Demonstration:
         FileNotFoundError: when the file does not exist.
     """
     path = Path(path)
-    with path.open(newline="") as stream:
-        rows = list(csv.reader(stream))
+    try:
+        with path.open(newline="", encoding="utf-8") as stream:
+            # (line, row): reader.line_num is the file's line at which the
+            # row ends, so blank lines and quoted line breaks keep the count.
+            reader = csv.reader(stream)
+            rows = [(reader.line_num, row) for row in reader]
+    except FileNotFoundError:
+        raise
+    except UnicodeDecodeError as error:
+        raise ValueError(
+            f"{path}: not UTF-8 text (byte {error.start}); expected a CSV file"
+        ) from None
+    except csv.Error as error:
+        raise ValueError(f"{path}: not a readable CSV file ({error})") from None
+    except OSError as error:
+        raise ValueError(
+            f"{path}: cannot be read ({error.strerror or error})"
+        ) from None
     if not rows:
         raise ValueError(
             f"{path}: empty file; expected the header {','.join(CSV_HEADER)}"
         )
-    header = tuple(cell.strip() for cell in rows[0])
+    header = tuple(cell.strip() for cell in rows[0][1])
     if header != CSV_HEADER:
         raise ValueError(
             f"{path}: header must be {','.join(CSV_HEADER)}, got {','.join(header)}"
         )
     values = []
-    for line_number, row in enumerate(rows[1:], start=2):
+    lines = []
+    for line_number, row in rows[1:]:
         if not row or all(not cell.strip() for cell in row):
             continue
         if len(row) != len(CSV_HEADER):
@@ -119,12 +136,21 @@ def read_demonstration_csv(path) -> Demonstration:
             raise ValueError(
                 f"{path}, line {line_number}: every column must be a number, got {row}"
             ) from None
+        lines.append(line_number)
     if not values:
         raise ValueError(f"{path}: no samples after the header")
     data = np.array(values)
     if not np.all(np.isfinite(data)):
         row, column = np.argwhere(~np.isfinite(data))[0]
         raise ValueError(
-            f"{path}, line {row + 2}: column {CSV_HEADER[column]} is not finite"
+            f"{path}, line {lines[row]}: column {CSV_HEADER[column]} is not finite"
+        )
+    steps = np.diff(data[:, 0])
+    if np.any(steps <= 0.0):
+        bad = int(np.argmax(steps <= 0.0)) + 1
+        now, before = float(data[bad, 0]), float(data[bad - 1, 0])
+        raise ValueError(
+            f"{path}, line {lines[bad]}: t = {now!r} must be greater than the "
+            f"previous sample's t = {before!r} (line {lines[bad - 1]})"
         )
     return Demonstration(t=data[:, 0], p=data[:, 1:4], q=data[:, 4:8])

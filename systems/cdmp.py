@@ -101,6 +101,34 @@ SETTLING_BLEND = 0.1
 """The fraction of tau over which an unsettled path is blended into its
 rest pose before a resynchronisation."""
 
+STEP_LIMIT = 1.0
+"""Largest |lambda| h a step of :meth:`CartesianDmp.step` may take, with h =
+nu dt nu_profile / tau the step in scaled time and |lambda| the fastest
+rate of the transformation system (:func:`transformation_rate`).  RK4 is
+stable on the negative real axis up to 2.785, but at 2.4 (the bundled
+policy at dt = 0.5 s) a rollout ends 3 m from its goal; at 1 its
+amplification 0.375 is within 2 % of exp(-1)."""
+
+CONTROL_TIME_STEP = 1e-3
+"""The 1 kHz step at which a policy must integrate stably at nu = 1."""
+
+MAX_ROLLOUT_STEPS = 1_000_000
+"""Most steps a rollout takes (the states alone are 272 MB)."""
+
+TAU_RANGE_S = (1e-3, 1e5)
+"""A policy's duration tau [s] must lie in this range."""
+
+ALPHA_S_MAX = 50.0
+"""Largest phase decay alpha_s: the end phase exp(-alpha_s) stays far
+from underflow (exp(-50) = 2e-22)."""
+
+ENVELOPE_M = 100.0
+"""A policy's positions, and its forcing terms as static displacements
+(|f| / (alpha_z beta_z)), must lie within this of the origin [m]."""
+
+POLICY_QUATERNION_TOLERANCE = 1e-6
+"""Largest | |q| - 1 | of a policy's goal and start orientations."""
+
 END_ZONE = SETTLING_BLEND
 """Fraction of the running CDMP's path, at its start and before its end,
 where :meth:`CartesianDmp.nominal_rates` is zero (see that method).  It must
@@ -501,7 +529,10 @@ class CartesianDmp:
             for a, b1, b2, b3, b4 in zip(y0, k1, k2, k3, k4)
         ]
         qw, qx, qy, qz = y1[6:10]
-        inv_norm = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        norm_squared = qw * qw + qx * qx + qy * qy + qz * qz
+        # A quaternion that collapsed to 0 gives NaN (which the systems hold
+        # and flag) instead of a ZeroDivisionError.
+        inv_norm = 1.0 / math.sqrt(norm_squared) if norm_squared > 0.0 else math.nan
         y1[6:10] = (qw * inv_norm, qx * inv_norm, qy * inv_norm, qz * inv_norm)
 
         y = np.empty(STATE_SIZE)
@@ -525,6 +556,47 @@ class CartesianDmp:
             y[IDX.a] += rate1_dot * z
             y[IDX.alpha] += rate1_dot * eta
         return y
+
+    def max_step_nu(self, dt: float) -> float:
+        """The largest |nu| a step of ``dt`` integrates within
+        :data:`STEP_LIMIT` (the fastest speed profile of both CDMPs)."""
+        profile = max(
+            float(np.max(self.forward.w_nu)), float(np.max(self.reverse.w_nu))
+        )
+        return max_step_nu(self.gains, self.tau, dt, profile)
+
+    def check_step(self, dt: float, nu: float, name: str = "dt") -> None:
+        """ValueError naming ``name`` unless a step of ``dt`` at ``nu`` is
+        within :data:`STEP_LIMIT`: nu dt nu_profile |lambda| / tau <= 1."""
+        limit = self.max_step_nu(dt)
+        if not abs(nu) <= limit:
+            largest_dt = dt * limit / abs(nu)
+            raise ValueError(
+                f"{name} = {dt:g} s at |nu| = {abs(nu):g} is an unstable CDMP step "
+                f"(nu dt nu_profile |lambda| / tau = {STEP_LIMIT * abs(nu) / limit:.3g}"
+                f" > {STEP_LIMIT:g} for tau = {self.tau:g} s); take dt <= "
+                f"{largest_dt:.3g} s or |nu| <= {limit:.3g}"
+            )
+
+    def check_rollout(self, dt: float, nu: float, duration: float) -> int:
+        """The number of steps of a rollout of ``duration`` at ``dt``, after
+        checking that it is at most :data:`MAX_ROLLOUT_STEPS` and that a step
+        at ``nu`` (the largest |nu| of the schedule) is stable; ValueError
+        naming dt, duration or nu otherwise.  Nothing is allocated before."""
+        dt = positive_finite("dt", dt)
+        duration = positive_finite("duration", duration)
+        num_steps = round(duration / dt)
+        if num_steps < 1:
+            raise ValueError(
+                f"duration ({duration} s) must be at least one step dt ({dt} s)"
+            )
+        if num_steps > MAX_ROLLOUT_STEPS:
+            raise ValueError(
+                f"duration {duration:g} s at dt {dt:g} s is {num_steps} steps; a "
+                f"rollout takes at most {MAX_ROLLOUT_STEPS} (shorten it or raise dt)"
+            )
+        self.check_step(dt, finite("nu", nu))
+        return num_steps
 
     def _phases(self, s0, rate, dt):
         """Exact phase of eq (5) at the start, middle and end of a step.
@@ -567,12 +639,10 @@ class CartesianDmp:
                 if nu_const == 0.0:
                     raise ValueError("duration is required when nu is 0")
                 duration = self.tau / abs(nu_const)
-        duration = positive_finite("duration", duration)
-        num_steps = round(duration / dt)
-        if num_steps < 1:
-            raise ValueError(
-                f"duration ({duration} s) must be at least one step dt ({dt} s)"
-            )
+        num_steps = self.check_rollout(
+            dt, 0.0 if nu_of_t is not None else nu_const, duration
+        )
+        nu_limit = self.max_step_nu(dt)
         states = np.empty((num_steps + 1, STATE_SIZE))
         nus = np.zeros(num_steps + 1)
         x = self.initial_state()
@@ -580,6 +650,8 @@ class CartesianDmp:
         for k in range(num_steps):
             t_k = k * dt
             nu_k = nu_const if nu_of_t is None else finite(f"nu({t_k})", nu_of_t(t_k))
+            if abs(nu_k) > nu_limit:
+                self.check_step(dt, nu_k, f"dt (nu({t_k:g}) = {nu_k:g})")
             x = self.step(x, nu_k, dt)
             states[k + 1] = x
             nus[k + 1] = nu_k
@@ -1022,6 +1094,82 @@ def _angular_velocity(t, q):
 
 
 # ------------------------------------------------------------ validation
+def transformation_rate(gains: DmpGains) -> float:
+    """Largest |lambda| of eqs (1)-(4) per unit of scaled time: the roots of
+    lambda^2 + alpha_z lambda + alpha_z beta_z = 0 (24 at the defaults)."""
+    az, ab = gains.alpha_z, gains.alpha_z * gains.beta_z
+    discriminant = az * az - 4.0 * ab
+    if not math.isfinite(discriminant):
+        return math.inf
+    if discriminant >= 0.0:
+        return 0.5 * (az + math.sqrt(discriminant))
+    return math.sqrt(ab)
+
+
+def max_step_nu(gains: DmpGains, tau: float, dt: float, profile: float = 1.0):
+    """The largest |nu| at which a step of ``dt`` of a CDMP of duration
+    ``tau`` with these gains and speed profile is within :data:`STEP_LIMIT`
+    (0 when the rate overflows)."""
+    rate = transformation_rate(gains) * profile
+    if not math.isfinite(rate):
+        return 0.0
+    return STEP_LIMIT * tau / (dt * rate)
+
+
+def check_gains(gains: DmpGains) -> None:
+    """ValueError unless alpha_s is at most :data:`ALPHA_S_MAX`."""
+    if gains.alpha_s > ALPHA_S_MAX:
+        raise ValueError(
+            f"gains.alpha_s must be at most {ALPHA_S_MAX:g}, got {gains.alpha_s!r}"
+        )
+
+
+def check_policy(dmp: CartesianDmp, time_step: float = CONTROL_TIME_STEP) -> None:
+    """Raise ValueError, naming the field and the range, unless ``dmp`` is a
+    policy that can run: tau in :data:`TAU_RANGE_S`, finite values within
+    :data:`ENVELOPE_M`, unit goal and start quaternions, speed-profile
+    weights all positive (nu_profile is their convex combination, so nu >
+    0 everywhere) and a stable step at ``time_step`` and nu = 1."""
+    low, high = TAU_RANGE_S
+    if not low <= dmp.tau <= high:
+        raise ValueError(f"tau must be in [{low:g}, {high:g}] s, got {dmp.tau!r}")
+    check_gains(dmp.gains)
+    ab = dmp.gains.alpha_z * dmp.gains.beta_z
+    for side in ("forward", "reverse"):
+        one = getattr(dmp, side)
+        for name in ("W", "w_nu", "g_p", "g_o", "p0", "q0", "z0", "eta0"):
+            as_array(f"{side}.{name}", getattr(one, name), getattr(one, name).shape)
+        reach = {
+            "g_p": (np.max(np.abs(one.g_p)), "", "m"),
+            "p0": (np.max(np.abs(one.p0)), "", "m"),
+            "W": (
+                np.max(np.abs(one.W), initial=0.0) / ab,
+                " as a static displacement |W| / (alpha_z beta_z)",
+                "m",
+            ),
+            "z0": (np.max(np.abs(one.z0)) / dmp.tau, " / tau (a start speed)", "m/s"),
+        }
+        for name, (value, what, unit) in reach.items():
+            if not value <= ENVELOPE_M:
+                raise ValueError(
+                    f"{side}.{name}{what} must be within {ENVELOPE_M:g} {unit}, "
+                    f"got {value:.3g}"
+                )
+        for name in ("g_o", "q0"):
+            norm = float(np.linalg.norm(getattr(one, name)))
+            if not abs(norm - 1.0) <= POLICY_QUATERNION_TOLERANCE:
+                raise ValueError(
+                    f"{side}.{name} must be a unit quaternion (|q| = 1 within "
+                    f"{POLICY_QUATERNION_TOLERANCE:g}), got |q| = {norm!r}"
+                )
+        if not np.min(one.w_nu) > 0.0:
+            raise ValueError(
+                f"{side}.w_nu must all be positive (the speed profile nu > 0), "
+                f"got min {np.min(one.w_nu)!r}"
+            )
+    dmp.check_step(time_step, 1.0)
+
+
 def validate_demonstration(t, p, q, num_kernels: int):
     """Check a demonstration; return (t, p, q) as float arrays, q cleaned.
 

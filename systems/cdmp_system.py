@@ -5,11 +5,24 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    LeafSystem,
+    NumericParameterIndex,
+    ValueProducer,
+)
 
-from kinrefine.systems.cdmp import IDX, STATE_SIZE, CartesianDmp, unpack_directional
+from kinrefine.systems.cdmp import (
+    CONTROL_TIME_STEP,
+    IDX,
+    STATE_SIZE,
+    CartesianDmp,
+    max_step_nu,
+    unpack_directional,
+)
 
-DEFAULT_TIME_STEP = 1e-3
+DEFAULT_TIME_STEP = CONTROL_TIME_STEP
 """Update period of :class:`BidirectionalCdmp` [s]: the robots' 1 kHz loop."""
 
 
@@ -17,9 +30,9 @@ class UnpackedWeights:
     """The (forward, reverse) CDMP pair for a weights vector, unpacked lazily.
 
     Each half is unpacked again only when it changed: while a learner
-    refines one CDMP, the other stays as it is.  A non-finite vector is
-    ignored (a learner that produced NaN must not move the robot): the last
-    finite weights stay in use.
+    refines one CDMP, the other stays as it is.  :class:`BidirectionalCdmp`
+    keeps one in a cache entry of each Context (the unpacked pair of the
+    weights its step uses), so no Context shares another's.
 
     Args:
         dmp: the policy whose layout (:meth:`CartesianDmp.weights_vector`)
@@ -30,11 +43,10 @@ class UnpackedWeights:
         self._dmp = dmp
         self._key = dmp.weights_vector()
         self._pair = dmp.unpack_weights(self._key)
+        self._limits = {}
 
     def get(self, weights) -> tuple:
         if np.array_equal(weights, self._key):
-            return self._pair
-        if not np.all(np.isfinite(weights)):
             return self._pair
         size = weights.size // 2
         pair = list(self._pair)
@@ -47,7 +59,21 @@ class UnpackedWeights:
                 )
         self._pair = tuple(pair)
         self._key = np.array(weights, copy=True)
+        self._limits = {}
         return self._pair
+
+    @property
+    def key(self) -> np.ndarray:
+        """The weights vector of the current pair."""
+        return self._key
+
+    def nu_limit(self, dt: float) -> float:
+        """The largest |nu| a step of ``dt`` takes stably with the current
+        pair's speed profiles (:meth:`CartesianDmp.max_step_nu`)."""
+        if dt not in self._limits:
+            profile = max(float(np.max(dmp.w_nu)) for dmp in self._pair)
+            self._limits[dt] = max_step_nu(self._dmp.gains, self._dmp.tau, dt, profile)
+        return self._limits[dt]
 
 
 class BidirectionalCdmp(LeafSystem):
@@ -103,7 +129,8 @@ class BidirectionalCdmp(LeafSystem):
             input; see :meth:`CartesianDmp.nominal_rates`).
         kernel_vector: x(s) of eq (10) for the active CDMP (N,), the
             regressor of the recursive learner.
-        state: the whole discrete state (34,), for logging.
+        state: the CDMP's state (34,), for logging (the discrete state also
+            keeps the last finite weights after it).
 
     The state vector is laid out as :class:`~kinrefine.systems.cdmp.StateIndex`.
     """
@@ -119,18 +146,35 @@ class BidirectionalCdmp(LeafSystem):
         self._dmp = dmp
         self._time_step = float(time_step)
         weights = dmp.weights_vector()
-        self._unpacked = UnpackedWeights(dmp)
 
         self._nu_port = self.DeclareVectorInputPort("nu", 1)
         self._weights_port = self.DeclareVectorInputPort("weights", weights.size)
         self._weights_parameter = self.DeclareNumericParameter(BasicVector(weights))
-        state_index = self.DeclareDiscreteState(dmp.initial_state())
+        # The state: the CDMP's (STATE_SIZE) then the last finite weights.
+        # A learner that produced NaN must not move the robot: a non-finite
+        # weights vector is ignored, and the step uses the last finite one.
+        self.DeclareDiscreteState(np.concatenate((dmp.initial_state(), weights)))
+        self._last_finite = slice(STATE_SIZE, STATE_SIZE + weights.size)
+        self._unpacked = self.DeclareCacheEntry(
+            description="the (forward, reverse) CDMPs of the weights in use",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(UnpackedWeights(dmp)),
+                calc=self._calc_unpacked,
+            ),
+            prerequisites_of_calc={
+                self._weights_port.ticket(),
+                self.numeric_parameter_ticket(
+                    NumericParameterIndex(self._weights_parameter)
+                ),
+                self.xd_ticket(),
+            },
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._time_step, offset_sec=0.0, update=self._update
         )
         state_only = {self.xd_ticket()}
-        self.DeclareStateOutputPort("state", state_index)
         for name, rows in (
+            ("state", slice(0, STATE_SIZE)),
             ("p_WD", IDX.p),
             ("quaternion_WD", IDX.q),
             ("V_WD", IDX.V),
@@ -208,21 +252,38 @@ class BidirectionalCdmp(LeafSystem):
         x = context.get_discrete_state_vector().value()
         output.SetFromVector(self._dmp.kernels.forcing_vector(x[IDX.s]))
 
-    def _current_dmps(self, context):
-        """The (forward, reverse) pair from the input or the parameter."""
+    def _weights_in_use(self, context):
+        """The input's (or the parameter's) weights when finite, else the
+        last finite ones of the state."""
         if self._weights_port.HasValue(context):
             weights = self._weights_port.Eval(context)
         else:
             weights = context.get_numeric_parameter(self._weights_parameter).value()
-        return self._unpacked.get(weights)
+        if np.all(np.isfinite(weights)):
+            return weights
+        return context.get_discrete_state_vector().value()[self._last_finite]
+
+    def _calc_unpacked(self, context, value):
+        value.get_mutable_value().get(self._weights_in_use(context))
 
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state_vector().value()
+        state = context.get_discrete_state_vector().value()
+        x = state[:STATE_SIZE]
         nu = float(self._nu_port.Eval(context)[0])
         if not math.isfinite(nu):
             nu = 0.0
-        y = self._dmp.step(x, nu, self._time_step, self._current_dmps(context))
-        discrete_state.set_value(y)
+        unpacked = self._unpacked.Eval(context)
+        pair = unpacked.get(self._weights_in_use(context))
+        # A |nu| beyond what the step integrates stably (nu dt nu_profile
+        # |lambda| / tau <= 1, CartesianDmp.check_step) is held at that
+        # bound: a large finite nu moves the policy at its fastest stable
+        # pace instead of blowing the state up (and 1/|q| up with it).
+        limit = unpacked.nu_limit(self._time_step)
+        if abs(nu) > limit:
+            nu = math.copysign(limit, nu)
+        new = discrete_state.get_mutable_vector().get_mutable_value()
+        new[:STATE_SIZE] = self._dmp.step(x, nu, self._time_step, pair)
+        new[self._last_finite] = unpacked.key
 
 
 __all__ = ["DEFAULT_TIME_STEP", "STATE_SIZE", "BidirectionalCdmp", "UnpackedWeights"]

@@ -37,7 +37,13 @@ from pathlib import Path
 
 import numpy as np
 
-from kinrefine.systems.cdmp import CartesianDmp, DirectionalDmp, DmpGains
+from kinrefine.systems.cdmp import (
+    CartesianDmp,
+    DirectionalDmp,
+    DmpGains,
+    check_gains,
+    check_policy,
+)
 from kinrefine.systems.files import atomic_write_text
 from kinrefine.systems.kernels import PhaseKernels
 
@@ -91,7 +97,12 @@ def policy_to_json(dmp: CartesianDmp, metadata: dict | None = None) -> str:
 
 
 def save_policy(path, dmp: CartesianDmp, metadata: dict | None = None) -> Path:
-    """Write ``dmp`` to ``path`` atomically; return the path."""
+    """Write ``dmp`` to ``path`` atomically; return the path.
+
+    The policy is checked in full first (:func:`~kinrefine.systems.cdmp.
+    check_policy`): one that cannot run is refused, naming the field, and
+    an existing file at ``path`` is left as it was."""
+    check_policy(dmp)
     return atomic_write_text(path, policy_to_json(dmp, metadata))
 
 
@@ -109,7 +120,14 @@ def load_policy(path) -> CartesianDmp:
 def load_policy_with_metadata(path) -> tuple[CartesianDmp, dict]:
     """Like :func:`load_policy`, also returning the file's metadata."""
     path = Path(path)
-    text = path.read_text(encoding="utf-8", errors="replace")
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except FileNotFoundError:
+        raise
+    except OSError as error:
+        raise PolicyFileError(
+            f"{path}: cannot be read ({error.strerror or error})"
+        ) from None
     payload = _parse(text, str(path))["payload"]
     return _build(payload, str(path)), dict(payload.get("metadata", {}))
 
@@ -127,6 +145,10 @@ def _parse(text: str, source: str) -> dict:
             f"{source}: not a readable {FORMAT_NAME} file (truncated or not JSON: "
             f"{error.msg} at line {error.lineno})"
         ) from None
+    except RecursionError:
+        raise PolicyFileError(
+            f"{source}: not a {FORMAT_NAME} file (JSON nested too deeply)"
+        ) from None
     if not isinstance(document, dict) or document.get("format") != FORMAT_NAME:
         raise PolicyFileError(
             f"{source}: not a {FORMAT_NAME} file (its 'format' is "
@@ -141,7 +163,13 @@ def _parse(text: str, source: str) -> dict:
     payload = document.get("payload")
     if not isinstance(payload, dict):
         raise PolicyFileError(f"{source}: 'payload' is missing or not an object")
-    digest = hashlib.sha256(_canonical(payload).encode()).hexdigest()
+    try:
+        digest = hashlib.sha256(_canonical(payload).encode()).hexdigest()
+    except ValueError:
+        raise PolicyFileError(
+            f"{source}: not a readable {FORMAT_NAME} file (it holds NaN or "
+            "Infinity, which a policy file never does)"
+        ) from None
     if document.get("sha256") != digest:
         raise PolicyFileError(
             f"{source}: checksum mismatch, the file is corrupt (edited or damaged); "
@@ -154,16 +182,19 @@ def _build(payload: dict, source: str) -> CartesianDmp:
     try:
         n = int(payload["num_kernels"])
         gains = DmpGains(**payload["gains"])
+        check_gains(gains)
         directional = {
             key: _directional_from(payload[key], n, f"{source}: {key}")
             for key in ("forward", "reverse")
         }
-        return CartesianDmp(
+        dmp = CartesianDmp(
             tau=float(payload["tau"]),
             gains=gains,
             kernels=PhaseKernels.evenly_in_time(n, gains.alpha_s),
             **directional,
         )
+        check_policy(dmp)
+        return dmp
     except KeyError as error:
         raise PolicyFileError(f"{source}: missing field {error}") from None
     except (TypeError, ValueError) as error:

@@ -133,7 +133,11 @@ class RefinementStack(LearnerGain, LeafSystem):
         progress, direction: the CDMP's (1,) each.
         weights, P_trace, resynchronisations: the learner's.
         fault: 1.0 if the last tick's phase controller or displacement saw a
-            non-finite or non-unit input (then nu = 0, d = 0), else 0.0 (1,).
+            non-finite or non-unit input (then nu = 0, d = 0), if the
+            learner's update was refused by its divergence guard (weights
+            or P non-finite, or a diagonal of P not positive: the last good
+            weights are kept), or if the CDMP's step of finite inputs was
+            not finite (the pose is held), else 0.0 (1,).
 
     Args:
         dmp: the policy to refine.
@@ -210,13 +214,6 @@ class RefinementStack(LearnerGain, LeafSystem):
         self._learner = RlsCore(dmp, rls_params, time_step)
         self._n = dmp.num_kernels
         self._half = 7 * self._n + 7
-        # A learner that produced NaN must not move the robot: the last
-        # finite weights stay in use (as in BidirectionalCdmp).
-        weights0 = dmp.weights_vector()
-        self._last_finite = {
-            1.0: StepWeights(weights0[: self._half], self._n),
-            -1.0: StepWeights(weights0[self._half :], self._n),
-        }
 
         self._phase_inputs = tuple(name for name, _ in MODE_INPUTS[phase_mode])
         self._displacement_inputs = VARIANT_INPUTS[displacement]
@@ -230,13 +227,18 @@ class RefinementStack(LearnerGain, LeafSystem):
         }
 
         # State: [CDMP (34) | frame columns (9), defined flag | learner |
-        # nu | d (6) | fault].
+        # nu | d (6) | fault | last finite weights (2 (7 N + 7))].  A learner
+        # that produced NaN must not move the robot: the CDMP steps with the
+        # last finite weights of its direction, kept in the state.
         self._frame = slice(STATE_SIZE, STATE_SIZE + 10)
         start = self._frame.stop
         self._rls = slice(start, start + self._learner.size)
         self._nu_index = self._rls.stop
         self._d = slice(self._nu_index + 1, self._nu_index + 7)
         self._fault_index = self._d.stop
+        self._last_finite = slice(
+            self._fault_index + 1, self._fault_index + 1 + 2 * self._half
+        )
         if initial_frame is None:
             frame = (*WORLD_FRAME_COLUMNS, 0.0)
         else:
@@ -247,6 +249,7 @@ class RefinementStack(LearnerGain, LeafSystem):
                 frame,
                 self._learner.initial_state(),
                 np.zeros(8),
+                dmp.weights_vector(),
             )
         )
         self.DeclareDiscreteState(initial)
@@ -419,12 +422,14 @@ class RefinementStack(LearnerGain, LeafSystem):
         # CDMP that runs after this tick (the step reads that one only).
         coming = direction if nu == 0.0 else (1.0 if nu > 0.0 else -1.0)
         half = self._rls.start + (0 if coming > 0.0 else self._half)
+        kept = self._last_finite.start + (0 if coming > 0.0 else self._half)
+        kept = slice(kept, kept + self._half)
         weights = StepWeights(state[half : half + self._half], self._n)
         if np.isfinite(weights._stacked_weights.sum() + sum(weights._goal)):
-            self._last_finite[coming] = weights
+            new[kept] = state[half : half + self._half]
         else:
-            weights = self._last_finite[coming]
-        self._learner.update(
+            weights = StepWeights(state[kept], self._n)
+        refused = self._learner.update(
             new[self._rls],
             nu,
             direction,
@@ -432,12 +437,21 @@ class RefinementStack(LearnerGain, LeafSystem):
             lambda: np.array(d),
             self.CurrentGain(context),
         )
-        new[:STATE_SIZE] = self._dmp.step(x, nu, self._time_step, (weights, weights))
+        y = self._dmp.step(x, nu, self._time_step, (weights, weights))
+        # A non-finite step of finite inputs holds the pose, flagged below.
+        stepped = bool(np.all(np.isfinite(y)))
+        if stepped:
+            new[:STATE_SIZE] = y
         new[self._frame] = (*columns, 1.0 if defined else 0.0)
         new[self._nu_index] = nu
         new[self._d] = d
         new[self._fault_index] = (
-            1.0 if phase_values is None or displacement_values is None else 0.0
+            1.0
+            if phase_values is None
+            or displacement_values is None
+            or refused
+            or not stepped
+            else 0.0
         )
 
     def _prepare_kernel(self, rls_params, phase_mode, displacement, initial):
@@ -447,9 +461,6 @@ class RefinementStack(LearnerGain, LeafSystem):
         self._frame_params = stack_kernel.frame_parameters(
             self._thresholds[0], self._thresholds[1], self._min_angular_speed
         )
-        # The last finite weights of each CDMP (row 0 forward, 1 reverse),
-        # updated by the kernel as the dict of StepWeights is by _update.
-        self._last_finite_rows = dmp.weights_vector().reshape(2, self._half)
         unused = {"F_T": np.zeros(6), "p_WT": np.zeros(3), "quaternion_WT": np.zeros(4)}
         self._kernel_inputs = tuple(
             (name, self._inputs.get(name), unused[name]) for name in EXTERNAL_INPUTS
@@ -466,7 +477,7 @@ class RefinementStack(LearnerGain, LeafSystem):
         )
         stack_kernel.warm_up(
             initial,
-            self._last_finite_rows,
+            initial[self._last_finite].reshape(2, self._half),
             np.asarray(rls_params.K_l),
             self._kernel_args,
         )
@@ -480,8 +491,11 @@ class RefinementStack(LearnerGain, LeafSystem):
             for _, evaluate, unused in self._kernel_inputs
         ]
         K_l = self.CurrentGain(context)
+        # The last finite weights (row 0 forward, 1 reverse) are a view of
+        # the new state, which the kernel updates in place.
+        last_finite = new[self._last_finite].reshape(2, self._half)
         flag = stack_kernel.stack_tick(
-            new, *inputs, K_l, self._last_finite_rows, *self._kernel_args
+            new, *inputs, K_l, last_finite, *self._kernel_args
         )
         if flag == stack_kernel.TICK_SWITCH:
             # A turn: the kernel left the learner's state as it was; the

@@ -227,6 +227,17 @@ def rls_step(W, P, x, d, K_l, forgetting, trace_cap):
     W += np.outer(gain, d * K_l)
 
 
+def learner_healthy(W, P) -> bool:
+    """The divergence guard of one update: the weights finite, and P finite
+    with a positive diagonal (necessary for the positive definiteness eq
+    (26) keeps in exact arithmetic; a full test would cost N^3 per tick).
+    Finite inputs can still overflow here (gamma or K_l near their bounds,
+    or P losing definiteness to round-off)."""
+    if not np.all(np.isfinite(W)) or not np.all(np.isfinite(P)):
+        return False
+    return bool(np.all(np.diagonal(P) > 0.0))
+
+
 class RlsCore:
     """The learner's state and its per-tick update, without Drake.
 
@@ -332,7 +343,7 @@ class RlsCore:
         psi += dsigma * psi_rate
         return d + (psi - phi @ W) * self._displacement_per_forcing
 
-    def update(self, state, nu, direction, kernel_vector, displacement, K_l) -> None:
+    def update(self, state, nu, direction, kernel_vector, displacement, K_l) -> bool:
         """One tick, in place on ``state``.
 
         Args:
@@ -343,6 +354,11 @@ class RlsCore:
                 called only when the learner needs it.
             displacement: callable returning d (6,); called only when needed.
             K_l: (6,) diagonal gain.
+
+        Returns:
+            True when this tick's update was refused by the divergence guard
+            (:func:`learner_healthy`): the weights and P are left as they
+            were before it, the last good policy.
         """
         active = state[self.direction_index]
         if nu != 0.0 and math.isfinite(nu):
@@ -369,9 +385,9 @@ class RlsCore:
             state[self._psi_rate] = 0.0
             state[self.direction_index] = coming
             # This tick's kernel vector belongs to the CDMP that just stopped.
-            return
+            return False
         if nu == 0.0 or not math.isfinite(nu):
-            return
+            return False
         d = displacement()
         x = kernel_vector()
         # sum(x) = s (eq 10): the phase, which stops at the ends of the path.
@@ -379,7 +395,7 @@ class RlsCore:
         moved = phase != state[self._phase_index]
         state[self._phase_index] = phase
         if not (moved or self.params.learn_while_stopped):
-            return
+            return False
         size = 7 * n + 7
         offset = 0 if active > 0.0 else size
         W = state[offset : offset + 6 * n].reshape(n, 6)
@@ -389,11 +405,17 @@ class RlsCore:
             if self._augmented:
                 d = self._augmented_error(state, kernel, x, abs(nu), W, d)
         if not (np.all(np.isfinite(d)) and np.all(np.isfinite(x))):
-            return
+            return False
         if not np.any(K_l * d):
-            return
+            return False
+        W_before, P_before = W.copy(), P.copy()
         rls_step(W, P, x, d, K_l, self.params.forgetting, self._trace_cap)
+        if not learner_healthy(W, P):
+            W[:] = W_before
+            P[:] = P_before
+            return True
         state[self.dirty_index] = 1.0
+        return False
 
 
 _NO_GAIN = np.zeros(6)

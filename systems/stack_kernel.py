@@ -44,11 +44,11 @@ import math
 import time
 
 import numpy as np
-from numba import njit
 
 from kinrefine.systems.cdmp import STATE_SIZE, CartesianDmp
 from kinrefine.systems.displacements import _MAX_NORM_SQ, _MIN_NORM_SQ
 from kinrefine.systems.frenet_serret import _SHORT_TRANSPORT_SQ
+from kinrefine.systems.jit import njit_cached
 from kinrefine.systems.phase_controller import PhaseControllerParams
 from kinrefine.systems.quaternions import _SMALL_ANGLE
 from kinrefine.systems.rls_learner import RlsParams
@@ -61,6 +61,11 @@ VARIANT_CODES = {"d": 0, "d_prime": 1, "d_double_prime": 2, "d_normal": 3}
 
 TICK_DONE = 0
 """The tick is complete."""
+
+TICK_FAULT = 2
+"""The learner's update was refused by the divergence guard
+(:func:`~kinrefine.systems.rls_learner.learner_healthy`): its weights and P
+are those before it, and the tick's fault flag is raised."""
 
 TICK_SWITCH = 1
 """nu changed sign against the learner's running CDMP: everything but the
@@ -176,7 +181,7 @@ _PAIRWISE_BLOCK = 128
 """numpy's PW_BLOCKSIZE: the largest block summed with eight accumulators."""
 
 
-@njit(cache=True)
+@njit_cached
 def _block_sum(a, start, n, stride):
     """numpy's pairwise_sum of n <= 128 values: eight accumulators."""
     if n < 8:
@@ -212,7 +217,7 @@ def _block_sum(a, start, n, stride):
     return res
 
 
-@njit(cache=True)
+@njit_cached
 def pairwise_sum(a, start, n, stride):
     """numpy's pairwise summation of n values a[start :: stride].
 
@@ -256,7 +261,7 @@ def pairwise_sum(a, start, n, stride):
 
 
 # ------------------------------------------------------------ quaternions
-@njit(cache=True)
+@njit_cached
 def quat_log_relative(aw, ax, ay, az, bw, bx, by, bz):
     """:func:`~kinrefine.systems.quaternions.quat_log_relative`: log(a conj(b))."""
     rw = aw * bw + ax * bx + ay * by + az * bz
@@ -272,7 +277,7 @@ def quat_log_relative(aw, ax, ay, az, bw, bx, by, bz):
     return scale * rx, scale * ry, scale * rz
 
 
-@njit(cache=True)
+@njit_cached
 def rotate(w, ux, uy, uz, vx, vy, vz):
     """:func:`~kinrefine.systems.displacements._rotate`: R(q) v."""
     scale = 2.0 / (w * w + ux * ux + uy * uy + uz * uz)
@@ -290,7 +295,7 @@ def rotate(w, ux, uy, uz, vx, vy, vz):
 
 
 # ------------------------------------------------------------------- CDMP
-@njit(cache=True)
+@njit_cached
 def transformation_rates(y, f, goal, alpha_z, alpha_beta, out):
     """:func:`~kinrefine.systems.cdmp._transformation_rates` into ``out`` (13).
 
@@ -318,7 +323,7 @@ def transformation_rates(y, f, goal, alpha_z, alpha_beta, out):
     out[12] = alpha_beta * oz - alpha_z * ez + f[5]
 
 
-@njit(cache=True)
+@njit_cached
 def _kernel_exp(argument):
     """exp of a kernel's exponent -h (s - c)^2, 0 where it underflows.
 
@@ -336,7 +341,7 @@ _EXP_UNDERFLOW = -746.0
 """Below this, exp is exactly 0.0 in float64."""
 
 
-@njit(cache=True)
+@njit_cached
 def _kernel_sums(phase, c, neg_h, weights, n, psi, sums, row):
     """Psi(phase) into ``psi`` and [Psi W, Psi w_nu, sum Psi] into sums[row].
 
@@ -371,7 +376,7 @@ def _kernel_sums(phase, c, neg_h, weights, n, psi, sums, row):
     sums[row, 7] = total
 
 
-@njit(cache=True)
+@njit_cached
 def step_phases(s0, rate, dt, alpha_s, end):
     """:meth:`CartesianDmp._phases`: the exact phase at 0, dt/2 and dt."""
     decay = math.exp(-0.5 * rate * alpha_s * dt)
@@ -381,7 +386,7 @@ def step_phases(s0, rate, dt, alpha_s, end):
     return s0, end if end > mid else mid, end if end > last else last
 
 
-@njit(cache=True)
+@njit_cached
 def cdmp_step(x, nu, dt, weights, c, neg_h, cdmp_params, y):
     """:meth:`CartesianDmp.step` of state ``x`` (34,) into ``y`` (34,).
 
@@ -476,7 +481,10 @@ def cdmp_step(x, nu, dt, weights, c, neg_h, cdmp_params, y):
     for i in range(13):
         y[i] = y0[i] + sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     qw, qx, qy, qz = y[6], y[7], y[8], y[9]
-    inv_norm = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    norm_squared = qw * qw + qx * qx + qy * qy + qz * qz
+    # A quaternion that collapsed to 0 (or overflowed) gives NaN, which the
+    # stack's tick holds and flags, instead of a ZeroDivisionError.
+    inv_norm = 1.0 / math.sqrt(norm_squared) if norm_squared > 0.0 else math.nan
     y[6] = qw * inv_norm
     y[7] = qx * inv_norm
     y[8] = qy * inv_norm
@@ -505,7 +513,7 @@ def cdmp_step(x, nu, dt, weights, c, neg_h, cdmp_params, y):
         y[31 + i] = accel[10 + i]
 
 
-@njit(cache=True)
+@njit_cached
 def nominal_rates(x, cdmp_params):
     """:meth:`CartesianDmp.nominal_rates` as 12 floats (w, v, alpha, a)."""
     s = x[_S]
@@ -529,7 +537,7 @@ def nominal_rates(x, cdmp_params):
     )
 
 
-@njit(cache=True)
+@njit_cached
 def forcing_vector(s, c, neg_h, out):
     """:meth:`PhaseKernels.forcing_vector`, eq (10), into ``out`` (N,)."""
     n = c.shape[0]
@@ -542,14 +550,14 @@ def forcing_vector(s, c, neg_h, out):
 
 
 # ----------------------------------------------------------- Frenet-Serret
-@njit(cache=True)
+@njit_cached
 def _project(ex, ey, ez, tx, ty, tz):
     along = ex * tx + ey * ty + ez * tz
     px, py, pz = ex - along * tx, ey - along * ty, ez - along * tz
     return px, py, pz, px * px + py * py + pz * pz
 
 
-@njit(cache=True)
+@njit_cached
 def frame_columns(
     v, a, direction, previous, has_previous, min_speed, min_normal_acceleration, out
 ):
@@ -631,7 +639,7 @@ def frame_columns(
     return True
 
 
-@njit(cache=True)
+@njit_cached
 def orientation_tangent(w, direction, min_angular_speed):
     """:func:`~kinrefine.systems.frenet_serret._orientation_tangent`, eq (17)."""
     wx, wy, wz = w
@@ -645,7 +653,7 @@ def orientation_tangent(w, direction, min_angular_speed):
 
 
 # -------------------------------------------------------- phase controller
-@njit(cache=True)
+@njit_cached
 def soft_threshold(x, deadband):
     """:func:`~kinrefine.systems.phase_controller.soft_threshold`."""
     if x > deadband:
@@ -655,7 +663,7 @@ def soft_threshold(x, deadband):
     return 0.0
 
 
-@njit(cache=True)
+@njit_cached
 def commanded_speed(mode, F_T, q_WT, d, t_p, t_r, phase_params, direction):
     """:func:`~kinrefine.systems.phase_controller.commanded_speed` on checked inputs.
 
@@ -692,7 +700,7 @@ def commanded_speed(mode, F_T, q_WT, d, t_p, t_r, phase_params, direction):
 
 
 # ----------------------------------------------------------- displacements
-@njit(cache=True)
+@njit_cached
 def is_unit_quaternion(q, start):
     """:func:`~kinrefine.systems.displacements._is_unit_quaternion` of q[start:]."""
     w, x, y, z = q[start], q[start + 1], q[start + 2], q[start + 3]
@@ -700,7 +708,7 @@ def is_unit_quaternion(q, start):
     return _MIN_NORM_SQ <= norm_sq <= _MAX_NORM_SQ
 
 
-@njit(cache=True)
+@njit_cached
 def all_finite(a, start, stop):
     for i in range(start, stop):
         if not math.isfinite(a[i]):
@@ -708,7 +716,7 @@ def all_finite(a, start, stop):
     return True
 
 
-@njit(cache=True)
+@njit_cached
 def pose_displacement(p_WT, q_WT, x, out):
     """Eq (21), :func:`~kinrefine.systems.displacements._pose_displacement`.
 
@@ -722,14 +730,14 @@ def pose_displacement(p_WT, q_WT, x, out):
     )
 
 
-@njit(cache=True)
+@njit_cached
 def _reject(xx, xy, xz, t):
     tx, ty, tz = t
     along = xx * tx + xy * ty + xz * tz
     return xx - along * tx, xy - along * ty, xz - along * tz
 
 
-@njit(cache=True)
+@njit_cached
 def displacement(variant, F_T, p_WT, q_WT, x, t_p, t_r, out):
     """``VARIANT_CALCS[variant]`` (eqs 21, 22, 24; d_normal) into ``out`` (6,)."""
     if variant == 1:
@@ -746,7 +754,7 @@ def displacement(variant, F_T, p_WT, q_WT, x, t_p, t_r, out):
         out[3], out[4], out[5] = _reject(out[3], out[4], out[5], t_r)
 
 
-@njit(cache=True)
+@njit_cached
 def inputs_valid(mode, variant, F_T, p_WT, q_WT, x, t_p, t_r):
     """``checked_values`` of the phase controller's and the displacement's inputs.
 
@@ -777,7 +785,7 @@ def inputs_valid(mode, variant, F_T, p_WT, q_WT, x, t_p, t_r):
 
 
 # --------------------------------------------------------------------- RLS
-@njit(cache=True)
+@njit_cached
 def rls_step(W, P, x, d, K_l, forgetting, trace_cap):
     """:func:`~kinrefine.systems.rls_learner.rls_step`, eqs (26) then (25).
 
@@ -820,7 +828,7 @@ def rls_step(W, P, x, d, K_l, forgetting, trace_cap):
             W[i, k] += g * dK[k]
 
 
-@njit(cache=True)
+@njit_cached
 def learner_update(learner, nu, direction, s, d, K_l, c, neg_h, rls_params, tau):
     """:meth:`RlsCore.update` on the learner's flat state, in place.
 
@@ -902,13 +910,35 @@ def learner_update(learner, nu, direction, s, d, K_l, c, neg_h, rls_params, tau)
     if not excited:
         return TICK_DONE
     P = learner[num_weights : num_weights + n * n].reshape(n, n)
+    W_before = W.copy()
+    P_before = P.copy()
     rls_step(W, P, x, error, K_l, rls_params[FORGETTING], rls_params[TRACE_CAP])
+    if not learner_healthy(W, P):
+        W[:, :] = W_before
+        P[:, :] = P_before
+        return TICK_FAULT
     learner[dirty_index] = 1.0
     return TICK_DONE
 
 
+@njit_cached
+def learner_healthy(W, P):
+    """:func:`~kinrefine.systems.rls_learner.learner_healthy`."""
+    for i in range(W.shape[0]):
+        for k in range(W.shape[1]):
+            if not math.isfinite(W[i, k]):
+                return False
+    for i in range(P.shape[0]):
+        if not P[i, i] > 0.0:
+            return False
+        for j in range(P.shape[1]):
+            if not math.isfinite(P[i, j]):
+                return False
+    return True
+
+
 # -------------------------------------------------------------- the tick
-@njit(cache=True)
+@njit_cached
 def stack_tick(
     state,
     F_T,
@@ -995,7 +1025,9 @@ def stack_tick(
     )
     y = np.empty(STATE_SIZE)
     cdmp_step(state, nu, rls_params[TIME_STEP], weights, c, neg_h, cdmp_params, y)
-    for i in range(STATE_SIZE):
+    # A non-finite step of finite inputs holds the pose, flagged as a fault.
+    stepped = all_finite(y, 0, STATE_SIZE)
+    for i in range(STATE_SIZE if stepped else 0):
         state[i] = y[i]
     for i in range(9):
         state[_FRAME + i] = columns[i]
@@ -1003,12 +1035,13 @@ def stack_tick(
     state[nu_index] = nu
     for k in range(6):
         state[nu_index + 1 + k] = d[k]
-    state[nu_index + 7] = 0.0 if phase_ok and displacement_ok else 1.0
+    healthy = phase_ok and displacement_ok and stepped and flag != TICK_FAULT
+    state[nu_index + 7] = 0.0 if healthy else 1.0
     return flag
 
 
 # ---------------------------------------------------------------- outputs
-@njit(cache=True)
+@njit_cached
 def stored_frame(state, cdmp_params, frame_params, out):
     """The stack's R_WF output (9,) from its state: the frame of the tick."""
     rates = nominal_rates(state, cdmp_params)
@@ -1024,7 +1057,7 @@ def stored_frame(state, cdmp_params, frame_params, out):
     )
 
 
-@njit(cache=True)
+@njit_cached
 def state_orientation_tangent(state, cdmp_params, frame_params):
     """The stack's t_r output (3 floats) from its state, eq (17)."""
     rates = nominal_rates(state, cdmp_params)

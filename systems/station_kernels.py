@@ -41,13 +41,13 @@ import math
 import time
 
 import numpy as np
-from numba import njit
 
+from kinrefine.systems.jit import njit_cached
 from kinrefine.systems.stack_kernel import quat_log_relative
 
 
 # ------------------------------------------------------------ helpers
-@njit(cache=True)
+@njit_cached
 def all_finite(a):
     """Every entry of the 1-D array ``a`` is finite."""
     for i in range(a.shape[0]):
@@ -56,7 +56,7 @@ def all_finite(a):
     return True
 
 
-@njit(cache=True)
+@njit_cached
 def task_inertia(M, J, v, Lambda_inv, V_WE):
     """Lambda^-1 = J M^-1 J^T and V_WE = J v (FsImpedanceController).
 
@@ -115,7 +115,7 @@ LAW_REFERENCE = -1
 reference law (``impedance_torque``) in Python."""
 
 
-@njit(cache=True)
+@njit_cached
 def _saturate(tau, lower, upper, out):
     count = 0
     for i in range(tau.shape[0]):
@@ -126,7 +126,7 @@ def _saturate(tau, lower, upper, out):
     return count
 
 
-@njit(cache=True)
+@njit_cached
 def hold_torque(tau_g, lower, upper, tau_unsaturated, tau):
     """The safe hold -tau_g and its saturation; returns the number clipped."""
     for i in range(tau_g.shape[0]):
@@ -134,7 +134,7 @@ def hold_torque(tau_g, lower, upper, tau_unsaturated, tau):
     return _saturate(tau_unsaturated, lower, upper, tau)
 
 
-@njit(cache=True)
+@njit_cached
 def impedance_law(
     tau_g,
     M,
@@ -270,7 +270,7 @@ def impedance_law(
     return _saturate(tau_unsaturated, lower, upper, tau)
 
 
-@njit(cache=True)
+@njit_cached
 def rotation_vector_error(dw, dx, dy, dz, ew, ex, ey, ez):
     """:func:`kinrefine.systems.fs_impedance.rotation_vector_error`, floats:
     2 log(q_WD conj(q_WE)) (doubling is exact, so this is bit for bit the
@@ -322,7 +322,7 @@ OPERATOR_PARAMETER_SIZE = 22
 OP_NOISE_DRIVE = OPERATOR_PARAMETER_SIZE
 
 
-@njit(cache=True)
+@njit_cached
 def target_evaluate(knots, p, q, dp, half_r, omega, sigma):
     """TargetPath._evaluate: p (3), q (4), dp/dsigma (3), omega (3), 13 floats."""
     k = knots.shape[0]
@@ -370,7 +370,7 @@ def target_evaluate(knots, p, q, dp, half_r, omega, sigma):
     return out
 
 
-@njit(cache=True)
+@njit_cached
 def operator_tangent(t_p, has_t_p, felt_tolerance, chord_knots, chords, sigma):
     """HumanOperator._tangent: the felt t_p if usable, else the chord."""
     if has_t_p:
@@ -385,7 +385,7 @@ def operator_tangent(t_p, has_t_p, felt_tolerance, chord_knots, chords, sigma):
     return chords[k, 0], chords[k, 1], chords[k, 2]
 
 
-@njit(cache=True)
+@njit_cached
 def operator_wrenches(
     x,
     p_WT,
@@ -466,7 +466,7 @@ def operator_wrenches(
         out[8 + 3 * j] = r02 * a + r12 * b + r22 * c
 
 
-@njit(cache=True)
+@njit_cached
 def _bounded(a, b, c, bound):
     norm = math.sqrt(a * a + b * b + c * c)
     if norm > bound:
@@ -475,7 +475,7 @@ def _bounded(a, b, c, bound):
     return a, b, c
 
 
-@njit(cache=True)
+@njit_cached
 def _direction(sigma, to):
     if to > sigma:
         return 1.0
@@ -484,7 +484,7 @@ def _direction(sigma, to):
     return 0.0
 
 
-@njit(cache=True)
+@njit_cached
 def _piecewise_linear(knots, values, start, count, x):
     if x <= knots[start]:
         return values[start]
@@ -495,7 +495,7 @@ def _piecewise_linear(knots, values, start, count, x):
     return values[i] + u * (values[i + 1] - values[i])
 
 
-@njit(cache=True)
+@njit_cached
 def operator_update(
     x,
     robot,
@@ -603,7 +603,7 @@ def operator_update(
             x[_SIGMA] = new
 
 
-@njit(cache=True)
+@njit_cached
 def _integrate_correction(
     x, p_WT, q_WT, t_p, has_t_p, params, knots, p, q, dp, half_r, omega,
     chord_knots, chords,
@@ -650,7 +650,7 @@ def _integrate_correction(
 
 
 # ---------------------------------------------------------- F/T sensor
-@njit(cache=True)
+@njit_cached
 def sensor_update(
     x, reaction, bias, noise, has_noise, weight_inputs, compensate, alpha
 ):
@@ -699,7 +699,7 @@ def sensor_update(
 
 
 # -------------------------------------------------------------- drive
-@njit(cache=True)
+@njit_cached
 def drive_wrench(wrench, nu_cmd, q_WT, t_p, k1, force_deadband, out):
     """AutonomousDrive._calc_F_T: ``wrench`` plus the push in T, into ``out``."""
     for i in range(6):

@@ -1,5 +1,6 @@
 """Policy files: exact round trip, atomic writes, clear errors."""
 
+import dataclasses
 import json
 import os
 
@@ -37,7 +38,8 @@ def test_a_crash_mid_write_keeps_the_previous_file(dmp, tmp_path, monkeypatch):
 
     monkeypatch.setattr(os, "replace", crash)
     with pytest.raises(OSError, match="disk full"):
-        save_policy(path, dmp.with_weights(dmp.weights_vector() * 2.0))
+        # Another valid policy (a unit goal kept), so the write is reached.
+        save_policy(path, dataclasses.replace(dmp, tau=2.0 * dmp.tau))
     assert path.read_bytes() == before
     # No temporary file is left beside it.
     assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.json"]

@@ -1,0 +1,131 @@
+"""Physical and numerical bounds on the numeric fields of the scenarios.
+
+The scenario dataclasses check signs and types; :data:`BOUNDS` adds the
+ranges outside which a run is meaningless or its integration breaks, one
+row per kind of field (matched on the field's own name, at any depth), with
+the reason.  :func:`check_scenario_bounds` walks a scenario and raises a
+ValueError naming the dotted key and the range; :func:`load_scenario
+<kinrefine.diagrams.scenario_files.load_scenario>` and ``kinrefine
+simulate`` call it before anything is built.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+import re
+from typing import NamedTuple
+
+
+class Bound(NamedTuple):
+    pattern: str
+    low: float
+    high: float
+    unit: str
+    reason: str
+
+
+BOUNDS = (
+    Bound(
+        r".*mass_kg",
+        1e-3,
+        1e3,
+        "kg",
+        "below 1 g the 1 kHz impedance tick is unstable (sqrt(K/m) dt > 2 at "
+        "K = 3000 N/m for m < 0.75 g)",
+    ),
+    Bound(
+        r".*inertia_kg_m2",
+        1e-6,
+        1e2,
+        "kg m^2",
+        "below 1e-6 kg m^2 the rotational tick is unstable at 30 N m/rad",
+    ),
+    Bound(
+        r".*stiffness",
+        0.0,
+        1e6,
+        "N/m or N m/rad",
+        "above 1e6 the explicit 1 kHz tick of a 1 kg tool is unstable "
+        "(sqrt(K/m) dt > 2 from 4e6 N/m)",
+    ),
+    Bound(
+        r".*damping", 0.0, 1e4, "N s/m or N m s/rad", "a damper that large is a wall"
+    ),
+    Bound(
+        r"gamma",
+        0.0,
+        1e3,
+        "",
+        "P = gamma I at each reset; gamma = 10 already diverges the learner, "
+        "and 1e308 overflows P on the first update",
+    ),
+    Bound(r".*learning_fraction", 0.0, 1.0, "", "kappa is a fraction"),
+    Bound(
+        r"k[1-4]",
+        0.0,
+        1e4,
+        "",
+        "a phase gain that large saturates nu on sensor noise alone",
+    ),
+    Bound(
+        r"nu_max",
+        0.0,
+        10.0,
+        "",
+        "the CDMP's RK4 step is stable for nu dt |lambda| / tau <= 1, "
+        "nu <= 10 keeps that for tau down to 0.25 s at 1 kHz",
+    ),
+    Bound(r"num_kernels", 2, 1000, "", "N x N covariance per CDMP"),
+    Bound(
+        r"max_session_time",
+        0.0,
+        3600.0,
+        "s",
+        "the logs of an hour at 1 kHz fill gigabytes",
+    ),
+    Bound(
+        r"(.*_)?duration(_s)?",
+        0.0,
+        600.0,
+        "s",
+        "a demonstration or segment longer than 10 min",
+    ),
+    Bound(r"time_step|log_period", 1e-5, 0.1, "s", "the control loop runs at 0.5-1 ms"),
+)
+"""One row per kind of field: the field name (a full match), the closed
+range [low, high], its unit and why."""
+
+
+def check_scenario_bounds(scenario, prefix: str = "") -> None:
+    """Raise ValueError naming ``prefix.key`` when a numeric field of the
+    dataclass ``scenario`` (or of one nested in it) is outside its row of
+    :data:`BOUNDS`."""
+    for item in dataclasses.fields(scenario):
+        key = f"{prefix}.{item.name}" if prefix else item.name
+        value = getattr(scenario, item.name)
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            check_scenario_bounds(value, key)
+            continue
+        bound = next(
+            (row for row in BOUNDS if re.fullmatch(row.pattern, item.name)), None
+        )
+        if bound is not None:
+            _check(key, value, bound)
+
+
+def _check(key, value, bound: Bound) -> None:
+    if isinstance(value, list | tuple):
+        for index, entry in enumerate(value):
+            _check(f"{key}[{index}]", entry, bound)
+        return
+    if value is None or isinstance(value, bool):
+        return
+    if not isinstance(value, numbers.Real) or not math.isfinite(value):
+        return
+    if not bound.low <= value <= bound.high:
+        raise ValueError(
+            f"{key} must be in [{bound.low:g}, {bound.high:g}]"
+            f"{' ' + bound.unit if bound.unit else ''}, got {value!r} ({bound.reason})"
+        )
