@@ -439,6 +439,7 @@ def test_cli_reports_a_bad_file_without_a_traceback(tmp_path, capsys):
     assert "point.operator.tolerance must be positive" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_copied_and_edited_file_runs_with_its_edits(tmp_path, capsys):
     """Copy point_a.yaml, cut the pass plan to one forward leg, drop the
     velocity pass and set the learning gain to zero: the run has one pass,
@@ -514,6 +515,7 @@ PANDA_GRINDING_QUICK = {
 }
 
 
+@pytest.mark.slow
 def test_copied_and_edited_panda_pih_file_runs_with_its_edits(tmp_path, capsys):
     """Copy panda_pih.yaml, shorten the session to one pass and displace the
     grasp further (12 mm slip instead of 10 mm): the run has one pass and
@@ -539,6 +541,7 @@ def test_copied_and_edited_panda_pih_file_runs_with_its_edits(tmp_path, capsys):
     assert load_scenario(out / "scenario.yaml") == load_scenario(path)
 
 
+@pytest.mark.slow
 def test_copied_and_edited_panda_grinding_file_runs_with_its_edits(tmp_path, capsys):
     """Copy panda_grinding.yaml, shorten it to one leg over the shoe and
     grind with 6 N instead of 5 N: the pressing depth follows the edit."""
@@ -575,6 +578,7 @@ DUAL_LWR_POLES_QUICK = {
 }
 
 
+@pytest.mark.slow
 def test_copied_and_edited_dual_lwr_poles_file_runs_with_its_edits(tmp_path, capsys):
     """Copy dual_lwr_poles.yaml, shorten it to one leg without the insertion
     and move the obstacle's offset from 30 to 20 mm: the intended path
