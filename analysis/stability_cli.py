@@ -101,6 +101,7 @@ import numpy as np
 
 from kinrefine.analysis import stability, stability_variants
 from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
+from kinrefine.analysis.phase_cli import command_phase_stability
 from kinrefine.analysis.stability_multibody import (
     TIME_DOMAIN_K_ENV,
     MultibodyLoop,
@@ -538,6 +539,13 @@ def add_stability_parser(subparsers):
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--quick", action="store_true", help="12 x 12 grids")
     parser.add_argument(
+        "--loop",
+        choices=("learning", "phase"),
+        default="learning",
+        help="learning (default): the loops of --variant; phase: eq (18)'s "
+        "admittance loop against an environment ahead (--robot ur10|panda)",
+    )
+    parser.add_argument(
         "--scheduler-demo",
         action="store_true",
         help="variant b on the ur10 only: instead of the sweep, the gain "
@@ -604,6 +612,8 @@ def command_stability(args) -> int:
     """Compute and write the report; 2 on a variant/robot mismatch."""
     if getattr(args, "scheduler_demo", False):
         return command_scheduler_demo(args)
+    if getattr(args, "loop", "learning") == "phase":
+        return command_phase_stability(args)
     try:
         report = compute_stability_report(args.variant, args.robot, args.quick)
     except ValueError as error:

@@ -144,8 +144,12 @@ class PhaseControllerParams:
 
 
 def soft_threshold(x: float, deadband: float) -> float:
-    """sign(x) max(|x| - deadband, 0): zero inside the deadband, continuous."""
-    if x > deadband:
+    """sign(x) max(|x| - deadband, 0): zero inside the deadband, continuous.
+
+    ``>=`` gives the same value at the edge and, on AutoDiffXd, the outer
+    slope there (a zero deadband then has slope 1 at 0, not 0).
+    """
+    if x >= deadband:
         return x - deadband
     if x < -deadband:
         return x + deadband
@@ -160,12 +164,35 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+def speed_from_projections(force_along_t_p, torque_along_t_r, params):
+    """Eq (18) from the projections F . t_p [N] and M . t_r [N m].
+
+    nu = k1 S(F . t_p) + k2 S(M . t_r), saturated to nu_max; plain
+    arithmetic and comparisons, so it also runs on AutoDiffXd (the phase
+    loop's analysis system differentiates it).
+    """
+    nu = params.k1 * soft_threshold(
+        force_along_t_p, params.force_deadband
+    ) + params.k2 * soft_threshold(torque_along_t_r, params.torque_deadband)
+    return _saturate(nu, params.nu_max)
+
+
+def hold_reversal(nu, direction, params):
+    """nu, or 0 where it opposes ``direction`` (+1 / -1, or None) by less
+    than ``params.reversal_threshold``: the reversal hysteresis."""
+    if (
+        nu != 0.0
+        and direction is not None
+        and nu * direction < 0.0
+        and abs(nu) < params.reversal_threshold
+    ):
+        return 0.0
+    return nu
+
+
 def _speed_from_wrench(F_W, t_p, t_r, params):
     """Eq (18) on plain floats; F_W = [M; f] in W."""
-    nu = params.k1 * soft_threshold(
-        _dot(F_W[3:6], t_p), params.force_deadband
-    ) + params.k2 * soft_threshold(_dot(F_W[0:3], t_r), params.torque_deadband)
-    return _saturate(nu, params.nu_max)
+    return speed_from_projections(_dot(F_W[3:6], t_p), _dot(F_W[0:3], t_r), params)
 
 
 def _speed_from_displacement(d, t_p, t_r, params):
@@ -246,14 +273,7 @@ def commanded_speed(mode, values, params, direction=None) -> float:
         p_WT, q_WT, p_WD, q_WD, t_p, t_r = values
         d = _pose_displacement(p_WT, q_WT, p_WD, q_WD)
         nu = _speed_from_displacement(d, t_p, t_r, params)
-    if (
-        nu != 0.0
-        and direction is not None
-        and nu * direction < 0.0
-        and abs(nu) < params.reversal_threshold
-    ):
-        return 0.0
-    return nu
+    return hold_reversal(nu, direction, params)
 
 
 MODE_INPUTS = {
@@ -376,7 +396,9 @@ __all__ = [
     "PhaseController",
     "PhaseControllerParams",
     "commanded_speed",
+    "hold_reversal",
     "soft_threshold",
+    "speed_from_projections",
     "speed_scaling_from_displacement",
     "speed_scaling_from_wrench",
 ]

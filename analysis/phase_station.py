@@ -1,0 +1,297 @@
+"""The phase loop of eq (18) checked in time on the full ur10-assembly station.
+
+The station (:func:`~kinrefine.diagrams.ur10_assembly.make_ur10_station`)
+runs its policy autonomously (the drive's push, eq 18 mapped onto
+nu_cmd = 1; learning off, K_l = 0) onto the housing's rim, which lies ahead
+along t_p: the loop of :mod:`kinrefine.analysis.phase_loop` closes through
+the real contact, the stiff arm (differential IK, inverse dynamics, torque
+limits) and the wrist sensor.  :func:`run_station_check` presses there for
+``hold_s`` seconds with k1 at a factor of the predicted k1*, the reversal
+hysteresis off (``reversal_threshold`` = 0) and the force guard out of the
+way, and reports nu's reversal rate and the contact force's oscillation
+over the last second.
+
+:func:`station_loop_params` gives the prediction's parameters from the
+station itself: the arm's stiffness along t_p at the configuration where
+the part meets the rim (:func:`~kinrefine.systems.stiff_arm.tcp_compliance`
+after an IK), the mass it moves (the controller's model plus the part it
+does not know of), the path's speed there at nu = 1, and the contact's
+stiffness (the part's and the housing's point stiffness in series).
+
+Usage::
+
+    check = run_station_check(contact_stiffness=1e5, factor=1.4)
+    check["oscillating"], check["reversal_rate"]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from kinrefine.analysis.phase_loop import (
+    STATION_LOOP_DELAY_TICKS,
+    PhaseLoopParams,
+    critical_gain,
+    oscillation_metrics,
+)
+from kinrefine.diagrams import ur10_assembly
+from kinrefine.diagrams.station_run import solve_start_ik, start_station
+from kinrefine.models.environments import (
+    DEFAULT_DISSIPATION,
+    effective_normal_stiffness,
+)
+from kinrefine.models.tools import add_tool
+from kinrefine.models.ur10 import add_ur10
+from kinrefine.systems.stiff_arm import (
+    UR10_REFLECTED_INERTIA,
+    StiffArmParams,
+    critically_damped_gains,
+    set_reflected_inertia,
+    tcp_compliance,
+)
+from kinrefine.systems.validation import positive_finite
+
+STATION_CONTACT_STIFFNESSES = (2e4, 1e5, 1e6)
+"""The scenario's ``contact_stiffness`` values of the check [N/m] (each
+geometry's; the pair's is half): k_env 1e4, 5e4 (the default) and 5e5."""
+
+STATION_FACTORS = (0.7, 1.4)
+"""k1 / k1* of the check: just below and just above the prediction."""
+
+NO_GUARD_N = 1e4
+"""The force guard's limit during the check [N]: never reached, so the loop
+runs on instead of stopping at the first 30 N."""
+
+
+def contact_progress(dmp, scenario) -> tuple[float, int, object]:
+    """(progress, sample, rollout): where the nu = 1 rollout's E first reaches
+    the housing's top face (the part's end face meets the rim)."""
+    rollout = dmp.rollout(ur10_assembly.TIME_STEP, 1.0)
+    top = ur10_assembly.housing_pose(scenario).translation()[2]
+    k = int(np.argmax(rollout.p[:, 2] <= top))
+    return float(rollout.progress[k]), k, rollout
+
+
+def station_loop_params(
+    scenario, contact_force: float, station=None, dmp=None
+) -> PhaseLoopParams:
+    """The phase loop's parameters of the station in ``scenario`` pressing
+    with ``contact_force`` [N] (module docstring); ``station``/``dmp`` are
+    built if not given.
+
+    The contact's Hunt-Crossley law f = k x (1 + d x') has, at rest with the
+    force f_0, the damping c_env = d f_0 (d = 5 s/m for both geometries).
+    """
+    dmp = ur10_assembly.fit_policy(scenario) if dmp is None else dmp
+    if station is None:
+        station = ur10_assembly.make_ur10_station(dmp, scenario)
+    _, k, rollout = contact_progress(dmp, scenario)
+    speed = float(np.linalg.norm(rollout.v[k]))
+    t_p = rollout.v[k] / speed
+    arm = station.arm
+    plant = arm.controller_plant
+    context = plant.CreateDefaultContext()
+    X_WE = RigidTransform(
+        Quaternion(rollout.q[k] / np.linalg.norm(rollout.q[k])), rollout.p[k]
+    )
+    q = solve_start_ik(
+        plant, context, arm.controller_tool.frame_E, X_WE, station.robot, "UR10"
+    )
+    plant.SetPositions(context, q)
+    compliance = tcp_compliance(plant, context, arm.controller_tool.frame_E, arm.kp)
+    k_robot = 1.0 / float(t_p @ compliance @ t_p)
+    omega_n = math.sqrt(arm.kp)
+    model_mass = k_robot / omega_n**2
+    part_mass = 0.0 if station.compliant is None else station.compliant.mass
+    k_env = effective_normal_stiffness(
+        scenario.contact_stiffness, scenario.contact_stiffness
+    )
+    # The rim's normal is vertical; the loop sees it through t_p twice (the
+    # reading's projection and the reference's motion).
+    cosine = abs(float(t_p[2]))
+    return PhaseLoopParams(
+        k_env=k_env * cosine**2,
+        c_env=DEFAULT_DISSIPATION * positive_finite("contact_force", contact_force),
+        k_robot=k_robot,
+        c_robot=2.0 * model_mass * omega_n,
+        mass=model_mass + part_mass,
+        path_speed=speed,
+        update_period=ur10_assembly.TIME_STEP,
+        loop_delay_ticks=STATION_LOOP_DELAY_TICKS,
+        filter_cutoff_hz=arm.params.ft_sensor.cutoff_hz,
+    )
+
+
+def check_scenario(contact_stiffness: float, k1: float):
+    """The default scenario with ``contact_stiffness``, eq (18)'s k1, the
+    reversal hysteresis off, no guided passes and no force guard."""
+    base = ur10_assembly.Ur10AssemblyScenario()
+    return dataclasses.replace(
+        base,
+        contact_stiffness=positive_finite("contact_stiffness", contact_stiffness),
+        passes=[],
+        force_limit_N=NO_GUARD_N,
+        phase_controller=dataclasses.replace(
+            base.phase_controller,
+            k1=positive_finite("k1", k1),
+            reversal_threshold=0.0,
+        ),
+    )
+
+
+def predicted_critical_gain(contact_stiffness: float) -> tuple[float, PhaseLoopParams]:
+    """(k1* [1/N], the parameters) of the station at ``contact_stiffness``.
+
+    The drive presses with f_0 = 1 / k1 + deadband (eq 18 at nu = 1), so
+    the contact's damping d f_0 depends on k1: k1* is the fixed point
+    k1 = k1*(c_env(f_0(k1))), by iteration from c_env = 0 (it converges
+    within 1e-6 in under 30 steps on 1e4-5e5 N/m).
+    """
+    scenario = check_scenario(contact_stiffness, 0.03)
+    dmp = ur10_assembly.fit_policy(scenario)
+    station = ur10_assembly.make_ur10_station(dmp, scenario)
+    deadband = scenario.phase_controller.force_deadband
+    params = station_loop_params(scenario, 1.0, station=station, dmp=dmp)
+    k1 = critical_gain(dataclasses.replace(params, c_env=0.0))
+    for _ in range(100):
+        force = 1.0 / k1 + deadband
+        params = dataclasses.replace(params, c_env=DEFAULT_DISSIPATION * force)
+        previous, k1 = k1, critical_gain(params)
+        if abs(k1 - previous) <= 1e-6 * k1:
+            break
+    return k1, params
+
+
+def run_station_check(
+    contact_stiffness: float,
+    factor: float,
+    *,
+    hold_s: float = 1.5,
+    window_s: float = 1.0,
+    k1_star: float | None = None,
+) -> dict:
+    """Press on the rim with k1 = ``factor`` k1*; the verdict over the last
+    ``window_s`` of ``hold_s`` seconds after the first contact.
+
+    Returns k1, k1_star, the predicted spectral radius's side (``factor``),
+    the :func:`~kinrefine.analysis.phase_loop.oscillation_metrics` of the
+    contact force's magnitude and nu, the fast-part RMS of
+    :func:`~kinrefine.diagrams.ur10_assembly.contact_oscillation`, the mean
+    contact force, the simulated and wall time.
+    """
+    if k1_star is None:
+        k1_star, _ = predicted_critical_gain(contact_stiffness)
+    k1 = positive_finite("factor", factor) * k1_star
+    scenario = check_scenario(contact_stiffness, k1)
+    dmp = ur10_assembly.fit_policy(scenario)
+    station = ur10_assembly.make_ur10_station(dmp, scenario)
+    run = start_station(station, ur10_assembly.solve_start_configuration)
+    station.stack.SetGain(run.stack_context, np.zeros(6))
+    station.drive.SetSpeed(run.drive_context, 1.0)
+    wall = time.perf_counter()
+    contact_port = station.loggers["contact"]
+    # Run to the rim in chunks, then hold: the time of the first contact
+    # depends on nothing but the policy (nu = 1 in free space).
+    first_contact = None
+    while first_contact is None and run.time < 2.0 * dmp.tau:
+        run.simulator.AdvanceTo(run.time + 0.1)
+        log = contact_port.FindLog(run.root)
+        touching = np.linalg.norm(log.data(), axis=0) > 0.0
+        if np.any(touching):
+            first_contact = float(log.sample_times()[np.argmax(touching)])
+    if first_contact is None:
+        raise RuntimeError("the policy never reached the rim")
+    run.simulator.AdvanceTo(first_contact + positive_finite("hold_s", hold_s))
+    wall = time.perf_counter() - wall
+    logs = {name: station.loggers[name].FindLog(run.root) for name in ("contact", "nu")}
+    t = logs["contact"].sample_times()
+    force = np.linalg.norm(logs["contact"].data(), axis=0)
+    nu = logs["nu"].data()[0]
+    metrics = oscillation_metrics(t, force, nu, window_s=window_s)
+    last = t >= t[-1] - window_s
+    fast = ur10_assembly.contact_oscillation(t[last], force[last])
+    return {
+        "contact_stiffness": float(contact_stiffness),
+        "factor": float(factor),
+        "k1": float(k1),
+        "k1_star": float(k1_star),
+        "first_contact_s": first_contact,
+        "mean_force_N": float(force[last].mean()),
+        "fast_rms_max_N": fast["amplitude_max_N"],
+        "simulated_s": float(run.time),
+        "wall_s": wall,
+        **metrics,
+    }
+
+
+def rotational_loop_params(k_env_rotational: float, scenario=None) -> PhaseLoopParams:
+    """The k2 term of eq (18) as the same loop about t_r (eq 17), on the UR10.
+
+    Taken where the policy turns fastest (|omega| at nu = 1 is largest,
+    0.40 rad/s at progress 0.28 on the default scenario): the arm's
+    rotational stiffness about t_r, 1 / (t_r^T J_w M^-1 J_w^T t_r / Kp),
+    and inertia (stiffness / wn^2) at that pose, against a rotational
+    environment ``k_env_rotational`` [N m/rad] about t_r.  Units: k_env,
+    k_robot [N m/rad], c_robot [N m s/rad], mass [kg m^2], path_speed
+    [rad/s]; the critical gain is k2* [1/(N m)].
+    """
+    scenario = ur10_assembly.Ur10AssemblyScenario() if scenario is None else scenario
+    dmp = ur10_assembly.fit_policy(scenario)
+    rollout = dmp.rollout(ur10_assembly.TIME_STEP, 1.0)
+    speeds = np.linalg.norm(rollout.w, axis=1)
+    k = int(np.argmax(speeds))
+    t_r = rollout.w[k] / speeds[k]
+    plant = MultibodyPlant(0.0)
+    robot = add_ur10(plant)
+    tool = add_tool(plant, robot, "peg")
+    plant.Finalize()
+    set_reflected_inertia(plant, robot, UR10_REFLECTED_INERTIA)
+    context = plant.CreateDefaultContext()
+    X_WE = RigidTransform(
+        Quaternion(rollout.q[k] / np.linalg.norm(rollout.q[k])), rollout.p[k]
+    )
+    q = solve_start_ik(plant, context, tool.frame_E, X_WE, robot, "UR10")
+    plant.SetPositions(context, q)
+    J_w = plant.CalcJacobianAngularVelocity(
+        context,
+        JacobianWrtVariable.kV,
+        tool.frame_E,
+        plant.world_frame(),
+        plant.world_frame(),
+    )
+    kp, _ = critically_damped_gains(StiffArmParams().bandwidth_hz)
+    M = plant.CalcMassMatrix(context)
+    compliance = float(t_r @ (J_w @ np.linalg.solve(M, J_w.T)) @ t_r) / kp
+    k_robot = 1.0 / compliance
+    omega_n = math.sqrt(kp)
+    inertia = k_robot / omega_n**2
+    return PhaseLoopParams(
+        k_env=positive_finite("k_env_rotational", k_env_rotational),
+        k_robot=k_robot,
+        c_robot=2.0 * inertia * omega_n,
+        mass=inertia,
+        path_speed=float(speeds[k]),
+        update_period=ur10_assembly.TIME_STEP,
+        loop_delay_ticks=STATION_LOOP_DELAY_TICKS,
+    )
+
+
+__all__ = [
+    "NO_GUARD_N",
+    "STATION_CONTACT_STIFFNESSES",
+    "STATION_FACTORS",
+    "check_scenario",
+    "contact_progress",
+    "predicted_critical_gain",
+    "rotational_loop_params",
+    "run_station_check",
+    "station_loop_params",
+]
