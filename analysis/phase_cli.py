@@ -36,13 +36,17 @@ docs/stability_phase.md.
   contact, 1 N deadband, no hysteresis) from an approach and impact:
   ``bracket`` [1/N] of the boundary, ``predicted``, ``runs`` at 0.7 and
   1.4 k1* with their :func:`~kinrefine.analysis.phase_loop.oscillation_metrics`.
+* ur10 only: ``multibody``: per decade of k_env, k1* of the linearised
+  UR10 multibody loop (:mod:`kinrefine.analysis.phase_multibody`: AutoDiff
+  Jacobian of the diagram's update, where Linearize cannot apply), the
+  reduced model's with that arm's numbers, and their ``ratio``.
 * ur10 only: ``k2``: {"k_env_rotational" [N m/rad], "critical_gain" [1/(N m)],
   "parameters"}: the torque term about t_r.
 * ur10 only, not with ``--quick``: ``station``: per contact stiffness
   (:data:`~kinrefine.analysis.phase_station.STATION_CONTACT_STIFFNESSES`),
   ``predicted`` k1*, its ``parameters`` and the ``runs`` of
-  :func:`~kinrefine.analysis.phase_station.run_station_check` at 0.7 and
-  1.4 times it.
+  :func:`~kinrefine.analysis.phase_station.run_station_check` at the
+  factors of :data:`~kinrefine.analysis.phase_station.STATION_FACTORS`.
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ from pathlib import Path
 import numpy as np
 
 from kinrefine.analysis import phase_loop, phase_station
+from kinrefine.analysis.phase_multibody import PhaseMultibodyLoop, compare_with_reduced
 from kinrefine.analysis.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
 from kinrefine.systems.files import atomic_write_bytes
 from kinrefine.systems.phase_controller import PhaseControllerParams
@@ -76,7 +81,13 @@ METHODS = {
         "what": "phase crossing with delay L T and the sensor low-pass",
     },
     "routh": {"model": "continuous linear", "what": "Routh, no delay"},
-    "rigid": {"model": "sampled linear", "what": "k_env -> inf: a_L / (T v k_r)"},
+    "rigid": {"model": "sampled linear", "what": "k_env -> inf: a_(L+1) / (T v k_r)"},
+    "multibody": {
+        "model": "UR10 multibody diagram",
+        "what": "AutoDiff Jacobian of the update of a UR10 plant, inverse "
+        "dynamics, the IK linearised, a linear spring ahead and eq (18): "
+        "independent of the reduced arm (6 joints, Drake's discrete plant)",
+    },
     "linearize": {
         "model": "PhaseLoop system",
         "what": "Drake's Linearize of the one-group TemplateSystem (RK4 of "
@@ -183,6 +194,9 @@ def compute_phase_report(robot: str = "ur10", quick: bool = False) -> dict:
         for k in (EMPIRICAL_K_ENV[1:2] if quick else EMPIRICAL_K_ENV)
     ]
     if robot == "ur10":
+        report["multibody"] = compare_with_reduced(
+            PhaseMultibodyLoop(path_speed=params.path_speed), np.logspace(2, 7, 6)
+        )
         rotational = phase_station.rotational_loop_params(1.0)
         k_rot = np.logspace(-1, 4, 11)
         report["k2"] = {
@@ -224,7 +238,9 @@ def quick_omissions(robot: str) -> list[str]:
         "the reduced loop's empirical bisection (only its 0.7x/1.4x runs, at 1e5 N/m)",
     ]
     if robot == "ur10":
-        left_out.append("the ur10-assembly station runs (3 stiffnesses x 0.7x/1.4x)")
+        left_out.append(
+            "the ur10-assembly station runs (3 stiffnesses x 4 factors of k1*)"
+        )
     return left_out
 
 
@@ -242,6 +258,16 @@ def plot_phase_report(report: dict, out: Path) -> list[Path]:
             [np.nan if v is None else v for v in report["critical_gain"][method]]
         )
         axes.plot(k_env, values, "k", linestyle=style, lw=0.7, label=method)
+    for entry in report["reduced_empirical"]:
+        for run in entry["runs"]:
+            axes.plot(
+                entry["k_env"],
+                run["k1"],
+                "x" if run["oscillating"] else "o",
+                color="C3",
+                ms=4,
+                mfc="none",
+            )
     for i, entry in enumerate(report["reduced_empirical"]):
         if "bracket" in entry:
             lo, hi = entry["bracket"]
@@ -279,8 +305,7 @@ def plot_phase_report(report: dict, out: Path) -> list[Path]:
         yscale="log",
         xlabel=r"$k_\mathrm{env}$ [N/m]",
         ylabel=r"critical $k_1$ [1/N]",
-        title=f"eq (18) phase loop, {report['robot']}"
-        + ("" if "station" not in report else " (station: o settles, x chatters)"),
+        title=f"eq (18) phase loop, {report['robot']} (o settles, x chatters)",
     )
     axes.legend(fontsize=5, ncol=2)
     return save_figure(figure, out / "phase_critical_gain")

@@ -63,8 +63,9 @@ STATION_CONTACT_STIFFNESSES = (2e4, 1e5, 1e6)
 """The scenario's ``contact_stiffness`` values of the check [N/m] (each
 geometry's; the pair's is half): k_env 1e4, 5e4 (the default) and 5e5."""
 
-STATION_FACTORS = (0.7, 1.4)
-"""k1 / k1* of the check: just below and just above the prediction."""
+STATION_FACTORS = (0.7, 1.4, 2.0, 3.0)
+"""k1 / k1* of the check: just below and above the prediction, and on to
+where the station with the compliant wrist starts to chatter (2-3 k1*)."""
 
 NO_GUARD_N = 1e4
 """The force guard's limit during the check [N]: never reached, so the loop
@@ -80,37 +81,50 @@ def contact_progress(dmp, scenario) -> tuple[float, int, object]:
     return float(rollout.progress[k]), k, rollout
 
 
-def station_loop_params(
-    scenario, contact_force: float, station=None, dmp=None
-) -> PhaseLoopParams:
+def ur10_arm_at(X_WE: RigidTransform):
+    """(plant, context, frame_E, kp): a continuous plant of the UR10 with the
+    peg and the drive inertia, as the stiff arm's controller models it, at
+    the IK solution that puts E at ``X_WE``; kp of the 20 Hz joint loop."""
+    plant = MultibodyPlant(0.0)
+    robot = add_ur10(plant)
+    tool = add_tool(plant, robot, "peg")
+    plant.Finalize()
+    set_reflected_inertia(plant, robot, UR10_REFLECTED_INERTIA)
+    context = plant.CreateDefaultContext()
+    q = solve_start_ik(plant, context, tool.frame_E, X_WE, robot, "UR10")
+    plant.SetPositions(context, q)
+    kp, _ = critically_damped_gains(StiffArmParams().bandwidth_hz)
+    return plant, context, tool.frame_E, kp
+
+
+def _pose(rollout, k) -> RigidTransform:
+    q = rollout.q[k]
+    return RigidTransform(Quaternion(q / np.linalg.norm(q)), rollout.p[k])
+
+
+def station_loop_params(scenario, contact_force: float, dmp=None) -> PhaseLoopParams:
     """The phase loop's parameters of the station in ``scenario`` pressing
-    with ``contact_force`` [N] (module docstring); ``station``/``dmp`` are
-    built if not given.
+    with ``contact_force`` [N] (module docstring); ``dmp`` is fitted if not
+    given.
 
     The contact's Hunt-Crossley law f = k x (1 + d x') has, at rest with the
     force f_0, the damping c_env = d f_0 (d = 5 s/m for both geometries).
+    The arm is the stiff arm's default (20 Hz, no sensor low-pass).
     """
     dmp = ur10_assembly.fit_policy(scenario) if dmp is None else dmp
-    if station is None:
-        station = ur10_assembly.make_ur10_station(dmp, scenario)
     _, k, rollout = contact_progress(dmp, scenario)
     speed = float(np.linalg.norm(rollout.v[k]))
     t_p = rollout.v[k] / speed
-    arm = station.arm
-    plant = arm.controller_plant
-    context = plant.CreateDefaultContext()
-    X_WE = RigidTransform(
-        Quaternion(rollout.q[k] / np.linalg.norm(rollout.q[k])), rollout.p[k]
-    )
-    q = solve_start_ik(
-        plant, context, arm.controller_tool.frame_E, X_WE, station.robot, "UR10"
-    )
-    plant.SetPositions(context, q)
-    compliance = tcp_compliance(plant, context, arm.controller_tool.frame_E, arm.kp)
+    plant, context, frame_E, kp = ur10_arm_at(_pose(rollout, k))
+    compliance = tcp_compliance(plant, context, frame_E, kp)
     k_robot = 1.0 / float(t_p @ compliance @ t_p)
-    omega_n = math.sqrt(arm.kp)
+    omega_n = math.sqrt(kp)
     model_mass = k_robot / omega_n**2
-    part_mass = 0.0 if station.compliant is None else station.compliant.mass
+    # The part and the device's links below the sensor, which the
+    # controller's model (the peg) leaves out; rigid, the peg stands for it.
+    part_mass = 0.0
+    if scenario.compliant_wrist:
+        part_mass = scenario.part_mass_kg + 3 * ur10_assembly.WRIST_LINK_MASS
     k_env = effective_normal_stiffness(
         scenario.contact_stiffness, scenario.contact_stiffness
     )
@@ -126,28 +140,38 @@ def station_loop_params(
         path_speed=speed,
         update_period=ur10_assembly.TIME_STEP,
         loop_delay_ticks=STATION_LOOP_DELAY_TICKS,
-        filter_cutoff_hz=arm.params.ft_sensor.cutoff_hz,
+        filter_cutoff_hz=StiffArmParams().ft_sensor.cutoff_hz,
     )
 
 
-def check_scenario(contact_stiffness: float, k1: float):
-    """The default scenario with ``contact_stiffness``, eq (18)'s k1, the
-    reversal hysteresis off, no guided passes and no force guard."""
+def check_scenario(
+    contact_stiffness: float,
+    k1: float,
+    compliant_wrist: bool = True,
+    k2: float | None = None,
+):
+    """The default scenario with ``contact_stiffness``, eq (18)'s k1 (and k2,
+    None: the scenario's), the reversal hysteresis off, no guided passes and
+    no force guard (``compliant_wrist`` False: the part rigid on the peg)."""
     base = ur10_assembly.Ur10AssemblyScenario()
     return dataclasses.replace(
         base,
+        compliant_wrist=bool(compliant_wrist),
         contact_stiffness=positive_finite("contact_stiffness", contact_stiffness),
         passes=[],
         force_limit_N=NO_GUARD_N,
         phase_controller=dataclasses.replace(
             base.phase_controller,
             k1=positive_finite("k1", k1),
+            k2=base.phase_controller.k2 if k2 is None else float(k2),
             reversal_threshold=0.0,
         ),
     )
 
 
-def predicted_critical_gain(contact_stiffness: float) -> tuple[float, PhaseLoopParams]:
+def predicted_critical_gain(
+    contact_stiffness: float, compliant_wrist: bool = True
+) -> tuple[float, PhaseLoopParams]:
     """(k1* [1/N], the parameters) of the station at ``contact_stiffness``.
 
     The drive presses with f_0 = 1 / k1 + deadband (eq 18 at nu = 1), so
@@ -155,11 +179,9 @@ def predicted_critical_gain(contact_stiffness: float) -> tuple[float, PhaseLoopP
     k1 = k1*(c_env(f_0(k1))), by iteration from c_env = 0 (it converges
     within 1e-6 in under 30 steps on 1e4-5e5 N/m).
     """
-    scenario = check_scenario(contact_stiffness, 0.03)
-    dmp = ur10_assembly.fit_policy(scenario)
-    station = ur10_assembly.make_ur10_station(dmp, scenario)
+    scenario = check_scenario(contact_stiffness, 0.03, compliant_wrist)
     deadband = scenario.phase_controller.force_deadband
-    params = station_loop_params(scenario, 1.0, station=station, dmp=dmp)
+    params = station_loop_params(scenario, 1.0)
     k1 = critical_gain(dataclasses.replace(params, c_env=0.0))
     for _ in range(100):
         force = 1.0 / k1 + deadband
@@ -177,6 +199,8 @@ def run_station_check(
     hold_s: float = 1.5,
     window_s: float = 1.0,
     k1_star: float | None = None,
+    compliant_wrist: bool = True,
+    k2: float | None = None,
 ) -> dict:
     """Press on the rim with k1 = ``factor`` k1*; the verdict over the last
     ``window_s`` of ``hold_s`` seconds after the first contact.
@@ -188,9 +212,9 @@ def run_station_check(
     contact force, the simulated and wall time.
     """
     if k1_star is None:
-        k1_star, _ = predicted_critical_gain(contact_stiffness)
+        k1_star, _ = predicted_critical_gain(contact_stiffness, compliant_wrist)
     k1 = positive_finite("factor", factor) * k1_star
-    scenario = check_scenario(contact_stiffness, k1)
+    scenario = check_scenario(contact_stiffness, k1, compliant_wrist, k2)
     dmp = ur10_assembly.fit_policy(scenario)
     station = ur10_assembly.make_ur10_station(dmp, scenario)
     run = start_station(station, ur10_assembly.solve_start_configuration)
@@ -220,6 +244,8 @@ def run_station_check(
     fast = ur10_assembly.contact_oscillation(t[last], force[last])
     return {
         "contact_stiffness": float(contact_stiffness),
+        "compliant_wrist": bool(compliant_wrist),
+        "k2": scenario.phase_controller.k2,
         "factor": float(factor),
         "k1": float(k1),
         "k1_star": float(k1_star),
@@ -249,25 +275,14 @@ def rotational_loop_params(k_env_rotational: float, scenario=None) -> PhaseLoopP
     speeds = np.linalg.norm(rollout.w, axis=1)
     k = int(np.argmax(speeds))
     t_r = rollout.w[k] / speeds[k]
-    plant = MultibodyPlant(0.0)
-    robot = add_ur10(plant)
-    tool = add_tool(plant, robot, "peg")
-    plant.Finalize()
-    set_reflected_inertia(plant, robot, UR10_REFLECTED_INERTIA)
-    context = plant.CreateDefaultContext()
-    X_WE = RigidTransform(
-        Quaternion(rollout.q[k] / np.linalg.norm(rollout.q[k])), rollout.p[k]
-    )
-    q = solve_start_ik(plant, context, tool.frame_E, X_WE, robot, "UR10")
-    plant.SetPositions(context, q)
+    plant, context, frame_E, kp = ur10_arm_at(_pose(rollout, k))
     J_w = plant.CalcJacobianAngularVelocity(
         context,
         JacobianWrtVariable.kV,
-        tool.frame_E,
+        frame_E,
         plant.world_frame(),
         plant.world_frame(),
     )
-    kp, _ = critically_damped_gains(StiffArmParams().bandwidth_hz)
     M = plant.CalcMassMatrix(context)
     compliance = float(t_r @ (J_w @ np.linalg.solve(M, J_w.T)) @ t_r) / kp
     k_robot = 1.0 / compliance
@@ -294,4 +309,5 @@ __all__ = [
     "rotational_loop_params",
     "run_station_check",
     "station_loop_params",
+    "ur10_arm_at",
 ]
