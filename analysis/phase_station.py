@@ -61,11 +61,18 @@ from kinrefine.systems.validation import positive_finite
 
 STATION_CONTACT_STIFFNESSES = (2e4, 1e5, 1e6)
 """The scenario's ``contact_stiffness`` values of the check [N/m] (each
-geometry's; the pair's is half): k_env 1e4, 5e4 (the default) and 5e5."""
+geometry's; a pair's is half, the rim four pairs): k_env 4e4, 2e5 (the
+default) and 2e6."""
 
 STATION_FACTORS = (0.7, 1.4, 2.0, 3.0)
 """k1 / k1* of the check: just below and above the prediction, and on to
 where the station with the compliant wrist starts to chatter (2-3 k1*)."""
+
+RIM_CONTACT_POINTS = 4
+"""Point contacts between the part and the housing's rim while the part
+presses on it (measured: ``run_station_check``'s ``contact_points``, 4 with
+and without the compliant wrist at 1e5 N/m): the rim's stiffness is four
+pairs in parallel."""
 
 NO_GUARD_N = 1e4
 """The force guard's limit during the check [N]: never reached, so the loop
@@ -107,8 +114,10 @@ def station_loop_params(scenario, contact_force: float, dmp=None) -> PhaseLoopPa
     with ``contact_force`` [N] (module docstring); ``dmp`` is fitted if not
     given.
 
-    The contact's Hunt-Crossley law f = k x (1 + d x') has, at rest with the
-    force f_0, the damping c_env = d f_0 (d = 5 s/m for both geometries).
+    The rim's stiffness is :data:`RIM_CONTACT_POINTS` point pairs in
+    parallel; each pair's Hunt-Crossley law f = k x (1 + d x') has, at rest
+    with its share of the force, the damping d f_i, so c_env = d f_0 for the
+    total f_0 (d = 5 s/m for both geometries).
     The arm is the stiff arm's default (20 Hz, no sensor low-pass).
     """
     dmp = ur10_assembly.fit_policy(scenario) if dmp is None else dmp
@@ -125,7 +134,7 @@ def station_loop_params(scenario, contact_force: float, dmp=None) -> PhaseLoopPa
     part_mass = 0.0
     if scenario.compliant_wrist:
         part_mass = scenario.part_mass_kg + 3 * ur10_assembly.WRIST_LINK_MASS
-    k_env = effective_normal_stiffness(
+    k_env = RIM_CONTACT_POINTS * effective_normal_stiffness(
         scenario.contact_stiffness, scenario.contact_stiffness
     )
     # The rim's normal is vertical; the loop sees it through t_p twice (the
@@ -235,6 +244,8 @@ def run_station_check(
         raise RuntimeError("the policy never reached the rim")
     run.simulator.AdvanceTo(first_contact + positive_finite("hold_s", hold_s))
     wall = time.perf_counter() - wall
+    plant_context = station.plant.GetMyContextFromRoot(run.root)
+    results = station.plant.get_contact_results_output_port().Eval(plant_context)
     logs = {name: station.loggers[name].FindLog(run.root) for name in ("contact", "nu")}
     t = logs["contact"].sample_times()
     force = np.linalg.norm(logs["contact"].data(), axis=0)
@@ -250,6 +261,7 @@ def run_station_check(
         "k1": float(k1),
         "k1_star": float(k1_star),
         "first_contact_s": first_contact,
+        "contact_points": int(results.num_point_pair_contacts()),
         "mean_force_N": float(force[last].mean()),
         "fast_rms_max_N": fast["amplitude_max_N"],
         "simulated_s": float(run.time),
