@@ -43,7 +43,8 @@ docs/stability_phase.md.
 * ur10 only: ``k2``: {"k_env_rotational" [N m/rad], "critical_gain" [1/(N m)],
   "parameters"}: the torque term about t_r.
 * ur10 only, not with ``--quick``: ``station``: per contact stiffness
-  (:data:`~kinrefine.analysis.phase_station.STATION_CONTACT_STIFFNESSES`),
+  (:data:`~kinrefine.analysis.phase_station.STATION_CONTACT_STIFFNESSES`)
+  and ``compliant_wrist`` (False: the part rigid on the peg), ``k_env``,
   ``predicted`` k1*, its ``parameters`` and the ``runs`` of
   :func:`~kinrefine.analysis.phase_station.run_station_check` at the
   factors of :data:`~kinrefine.analysis.phase_station.STATION_FACTORS`.
@@ -211,23 +212,28 @@ def compute_phase_report(robot: str = "ur10", quick: bool = False) -> dict:
 
 
 def station_entries(stiffnesses=phase_station.STATION_CONTACT_STIFFNESSES) -> list:
-    """The station check at each contact stiffness (slow: minutes each)."""
+    """The station check at each contact stiffness, with the part rigid and
+    on the compliant wrist (slow: about a minute a run)."""
     entries = []
     for stiffness in stiffnesses:
-        k1_star, params = phase_station.predicted_critical_gain(stiffness)
-        runs = [
-            phase_station.run_station_check(stiffness, factor, k1_star=k1_star)
-            for factor in phase_station.STATION_FACTORS
-        ]
-        entries.append(
-            {
-                "contact_stiffness": float(stiffness),
-                "k_env": params.k_env,
-                "predicted": k1_star,
-                "parameters": asdict(params),
-                "runs": runs,
-            }
-        )
+        for wrist, factors in phase_station.STATION_FACTORS.items():
+            k1_star, params = phase_station.predicted_critical_gain(stiffness, wrist)
+            runs = [
+                phase_station.run_station_check(
+                    stiffness, factor, k1_star=k1_star, compliant_wrist=wrist
+                )
+                for factor in factors
+            ]
+            entries.append(
+                {
+                    "contact_stiffness": float(stiffness),
+                    "compliant_wrist": wrist,
+                    "k_env": params.k_env,
+                    "predicted": k1_star,
+                    "parameters": asdict(params),
+                    "runs": runs,
+                }
+            )
     return entries
 
 
@@ -239,7 +245,8 @@ def quick_omissions(robot: str) -> list[str]:
     ]
     if robot == "ur10":
         left_out.append(
-            "the ur10-assembly station runs (3 stiffnesses x 4 factors of k1*)"
+            "the ur10-assembly station runs (3 stiffnesses, rigid part at 0.7 and "
+            "1.4 k1*, compliant wrist at 1.4, 5 and 10 k1*)"
         )
     return left_out
 
@@ -258,6 +265,15 @@ def plot_phase_report(report: dict, out: Path) -> list[Path]:
             [np.nan if v is None else v for v in report["critical_gain"][method]]
         )
         axes.plot(k_env, values, "k", linestyle=style, lw=0.7, label=method)
+    labels = set()
+
+    def once(label):
+        # One legend entry per kind of point.
+        if label in labels:
+            return None
+        labels.add(label)
+        return label
+
     for entry in report["reduced_empirical"]:
         for run in entry["runs"]:
             axes.plot(
@@ -267,8 +283,9 @@ def plot_phase_report(report: dict, out: Path) -> list[Path]:
                 color="C3",
                 ms=4,
                 mfc="none",
+                label=once("reduced nonlinear runs"),
             )
-    for i, entry in enumerate(report["reduced_empirical"]):
+    for entry in report["reduced_empirical"]:
         if "bracket" in entry:
             lo, hi = entry["bracket"]
             axes.errorbar(
@@ -279,24 +296,26 @@ def plot_phase_report(report: dict, out: Path) -> list[Path]:
                 color="C3",
                 ms=3,
                 capsize=2,
-                label="reduced nonlinear, bracket" if i == 0 else None,
+                label=once("reduced nonlinear, bracket"),
             )
-    for i, entry in enumerate(report.get("station", [])):
+    for entry in report.get("station", []):
+        wrist = entry["compliant_wrist"]
+        color = "C5" if wrist else "C4"
         axes.plot(
             entry["k_env"],
             entry["predicted"],
             "D",
             mfc="none",
-            color="C4",
+            color=color,
             ms=4,
-            label="station, predicted" if i == 0 else None,
+            label=once(f"station ({'wrist' if wrist else 'rigid'}): k1*, runs"),
         )
         for run in entry["runs"]:
             axes.plot(
                 entry["k_env"],
                 run["k1"],
                 "x" if run["oscillating"] else "o",
-                color="C4",
+                color=color,
                 ms=4,
                 mfc="none",
             )
@@ -342,9 +361,10 @@ def command_phase_stability(args) -> int:
             f" ({run['reversal_rate']:.0f} reversals/s)"
             for run in entry["runs"]
         )
+        part = "wrist" if entry["compliant_wrist"] else "rigid"
         print(
-            f"station k_env {entry['k_env']:.2g} N/m, k1* {entry['predicted']:.3g}: "
-            f"{verdicts}"
+            f"station ({part}) k_env {entry['k_env']:.2g} N/m, "
+            f"k1* {entry['predicted']:.3g}: {verdicts}"
         )
     print(f"{len(written)} files in {out} ({report['seconds']:.1f} s)")
     return 0

@@ -633,25 +633,38 @@ def reversal_rate(t, nu, tolerance: float = NU_TOLERANCE) -> float:
     return float(np.count_nonzero(np.diff(signs))) / span
 
 
-def oscillation_metrics(t, F_contact, nu, *, window_s: float = 0.5) -> dict:
+def oscillation_metrics(
+    t, F_contact, nu, *, window_s: float = 0.5, smoothing_s: float = 0.05
+) -> dict:
     """The verdict on a run's last ``window_s`` seconds.
 
     * ``reversal_rate``: :func:`reversal_rate` there [1/s];
     * ``force_peak_to_peak``: max - min of F_contact there [N];
+    * ``fast_peak_to_peak``: the same of F_contact minus its centred moving
+      average over ``smoothing_s`` [N] (a slow settling drift is not an
+      oscillation: a 150 N press creeping by 1.4 N in a second is not);
     * ``contact_fraction``: share of samples in contact there [-];
-    * ``oscillating``: peak-to-peak above 1 N (the 1 N deadband: a loop at
-      rest holds its force within it) or any reversal.
+    * ``oscillating``: any reversal, or the fast part swinging by more than
+      1 N (the 1 N deadband: a loop at rest holds its force within it).
     """
     t = np.asarray(t, float)
+    force_all = np.asarray(F_contact, float)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 1e-3
+    width = max(1, round(positive_finite("smoothing_s", smoothing_s) / dt))
+    padded = np.pad(force_all, (width // 2, width - 1 - width // 2), mode="edge")
+    slow = np.convolve(padded, np.ones(width) / width, mode="valid")
     last = t >= t[-1] - positive_finite("window_s", window_s)
-    force = np.asarray(F_contact, float)[last]
+    force = force_all[last]
+    fast = (force_all - slow)[last]
     p2p = float(force.max() - force.min())
+    fast_p2p = float(fast.max() - fast.min())
     rate = reversal_rate(t[last], np.asarray(nu, float)[last])
     return {
         "reversal_rate": rate,
         "force_peak_to_peak": p2p,
+        "fast_peak_to_peak": fast_p2p,
         "contact_fraction": float(np.mean(force > 0.0)),
-        "oscillating": bool(p2p > 1.0 or rate > 0.0),
+        "oscillating": bool(fast_p2p > 1.0 or rate > 0.0),
     }
 
 

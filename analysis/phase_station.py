@@ -64,9 +64,12 @@ STATION_CONTACT_STIFFNESSES = (2e4, 1e5, 1e6)
 geometry's; a pair's is half, the rim four pairs): k_env 4e4, 2e5 (the
 default) and 2e6."""
 
-STATION_FACTORS = (0.7, 1.4, 2.0, 3.0)
-"""k1 / k1* of the check: just below and above the prediction, and on to
-where the station with the compliant wrist starts to chatter (2-3 k1*)."""
+STATION_FACTORS = {False: (0.7, 1.4), True: (1.4, 5.0, 10.0)}
+"""k1 / k1* of the check by ``compliant_wrist``: the rigid part (the loop
+the reduced model describes) just below and above the prediction; the
+compliant wrist above it and on to where it chatters (measured: 4.9-10.9
+k1*, docs/stability_phase.md)."""
+
 
 RIM_CONTACT_POINTS = 4
 """Point contacts between the part and the housing's rim while the part
