@@ -37,6 +37,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
+# Each command imports what it runs inside its own function, on purpose:
+# Drake, numba and matplotlib take seconds to load, and a command loads only
+# the modules it needs.
+
 DEMO_SCHEDULE = "0:1,3:0,4:-1,6:1.5"
 """The demo's nu(t): forward to 60 %, stop 1 s, back to 20 %, on to the end."""
 DEMO_DURATION = 10.0
@@ -92,12 +96,12 @@ def _write_rollout(
 
 
 def command_demo(args) -> int:
-    from kinrefine.analysis.metrics import path_deviation, reproduction_error
+    from kinrefine.diagrams.metrics import path_deviation, reproduction_error
     from kinrefine.models.demonstrations import (
         peg_in_hole_approach,
         write_demonstration_csv,
     )
-    from kinrefine.systems.files import atomic_write_text
+    from kinrefine.models.files import atomic_write_text
     from kinrefine.systems.policy_file import save_policy
     from kinrefine.systems.schedules import PiecewiseConstantNu
 
@@ -144,7 +148,7 @@ def command_demo(args) -> int:
 
 
 def command_fit(args) -> int:
-    from kinrefine.analysis.metrics import reproduction_error
+    from kinrefine.diagrams.metrics import reproduction_error
     from kinrefine.models.demonstrations import read_demonstration_csv
     from kinrefine.systems.policy_file import save_policy
 
@@ -172,18 +176,6 @@ def command_rollout(args) -> int:
     for path in written:
         print(f"wrote {path}")
     return 0
-
-
-BATCH_REPLAYS = (
-    ("clock phase", 0.0, "clock"),
-    ("clock phase, +/-100 ms jitter", 0.1, "clock"),
-    ("phase projected from the pose", 0.0, "projection"),
-)
-"""How the batch baseline is replayed (label, phase jitter [s], phase source
-of :func:`~kinrefine.systems.batch_regression.batch_refinement`): with the
-CDMP's own phase (an implementation inside the controller), with the
-timing errors of a learning process outside it, and with the phase
-recovered from the guided pose (what the paper says ref [16] must do)."""
 
 
 SCENARIO_NAMES = (
@@ -253,22 +245,6 @@ def _with_overrides(scenario, args):
     return dataclasses.replace(scenario, **changes)
 
 
-def point_batch_baselines(result) -> dict:
-    """The batch baseline replayed each way of :data:`BATCH_REPLAYS` on a
-    point session: {label: refined policy}; each one's error to the target
-    goes into ``result.metrics["batch_baseline"][label]``."""
-    from kinrefine.diagrams.point_refinement import batch_baseline, policy_error
-
-    batch = {}
-    result.metrics["batch_baseline"] = {}
-    for label, jitter, source in BATCH_REPLAYS:
-        batch[label] = batch_baseline(result, jitter, source)
-        result.metrics["batch_baseline"][label] = policy_error(
-            batch[label], result.target
-        )
-    return batch
-
-
 def _simulate_point(scenario, args) -> int:
     from kinrefine.analysis.progress import ProgressReporter
     from kinrefine.analysis.refinement_plots import (
@@ -279,6 +255,7 @@ def _simulate_point(scenario, args) -> int:
         plot_speed_profile,
     )
     from kinrefine.diagrams.point_refinement import (
+        point_batch_baselines,
         run_point_refinement,
         write_metrics,
     )

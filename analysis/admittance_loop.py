@@ -79,10 +79,10 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from kinrefine.models.validation import finite, positive_finite
 from kinrefine.systems.cdmp import DmpGains
 from kinrefine.systems.kernels import PhaseKernels
 from kinrefine.systems.stiff_arm import natural_frequency
-from kinrefine.systems.validation import finite, positive_finite
 
 UR10_NORMAL_STIFFNESS = 1.5e5
 """Apparent stiffness of the UR10's inner loop at the tool [N/m]: the

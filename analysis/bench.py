@@ -89,11 +89,33 @@ from dataclasses import asdict
 
 import numpy as np
 
-from kinrefine.analysis.metrics import ReproductionError, reproduction_error
+from kinrefine.analysis.scenario_bench import (
+    DURATION_S,
+    QUICK_DURATION_S,
+    panda_realtime_factors,
+    scenario_realtime_factors,
+)
+from kinrefine.analysis.stability_cli import time_stability_map
+from kinrefine.analysis.tick_breakdown import (
+    format_tick_breakdowns,
+    scenario_tick_breakdowns,
+)
+from kinrefine.diagrams.metrics import ReproductionError, reproduction_error
 from kinrefine.models.demonstrations import Demonstration, peg_in_hole_approach
-from kinrefine.systems.cdmp import CartesianDmp
-from kinrefine.systems.files import atomic_write_text
-from kinrefine.systems.quaternions import rotation_angle_between
+from kinrefine.models.files import atomic_write_text
+from kinrefine.models.quaternions import rotation_angle_between
+from kinrefine.systems import refinement_stack
+from kinrefine.systems.cdmp import IDX, CartesianDmp
+from kinrefine.systems.cdmp_system import BidirectionalCdmp
+from kinrefine.systems.displacements import Displacement
+from kinrefine.systems.frenet_serret import FrenetSerretFrame, frame_at_path_start
+from kinrefine.systems.phase_controller import PhaseController
+from kinrefine.systems.refinement_stack import RefinementStack
+from kinrefine.systems.rls_learner import (
+    RlsLearner,
+    RlsParams,
+    displacement_gain,
+)
 
 DT = 1e-3
 
@@ -170,9 +192,6 @@ def push_in_start_tool_frame(dmp: CartesianDmp) -> np.ndarray:
     from pydrake.common.eigen_geometry import Quaternion
     from pydrake.math import RotationMatrix
 
-    from kinrefine.systems.cdmp import IDX
-    from kinrefine.systems.frenet_serret import frame_at_path_start
-
     q_WT0 = dmp.initial_state()[IDX.q]
     R_WT0 = RotationMatrix(Quaternion(q_WT0 / np.linalg.norm(q_WT0))).matrix()
     t_p = frame_at_path_start(dmp)[:, 0]
@@ -191,16 +210,6 @@ def build_learning_stack(dmp: CartesianDmp, stage: str = "stack"):
     """
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import Adder, ConstantVectorSource
-
-    from kinrefine.systems.cdmp_system import BidirectionalCdmp
-    from kinrefine.systems.displacements import Displacement
-    from kinrefine.systems.frenet_serret import FrenetSerretFrame, frame_at_path_start
-    from kinrefine.systems.phase_controller import PhaseController
-    from kinrefine.systems.rls_learner import (
-        RlsLearner,
-        RlsParams,
-        displacement_gain,
-    )
 
     if stage not in STACK_STAGES:
         raise ValueError(f"stage must be one of {STACK_STAGES}, got {stage!r}")
@@ -271,10 +280,6 @@ def build_fused_learning_stack(dmp: CartesianDmp, backend: str | None = None):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import Adder, ConstantVectorSource
 
-    from kinrefine.systems.frenet_serret import frame_at_path_start
-    from kinrefine.systems.refinement_stack import RefinementStack
-    from kinrefine.systems.rls_learner import RlsParams, displacement_gain
-
     options = {} if backend is None else {"backend": backend}
     builder = DiagramBuilder()
     stack = builder.AddSystem(
@@ -322,9 +327,7 @@ def time_fused_learning_stack_step(
 
 def _default_backend() -> str:
     """The backend a RefinementStack built with backend=None uses here."""
-    from kinrefine.systems.refinement_stack import stack_kernel
-
-    return "python" if stack_kernel is None else "numba"
+    return "python" if refinement_stack.stack_kernel is None else "numba"
 
 
 def time_learning_stack_step(dmp: CartesianDmp, num_steps: int, repeats: int):
@@ -482,23 +485,14 @@ def run_benchmark(
     report["ours"]["learning_stack_breakdown_us"] = time_learning_stack_breakdown(
         dmp, num_steps, repeats
     )
-    from kinrefine.analysis.stability_cli import time_stability_map
 
     report["ours"]["stability_map_30x30_s"] = time_stability_map(30)
-    from kinrefine.analysis.scenario_bench import (
-        DURATION_S,
-        QUICK_DURATION_S,
-        panda_realtime_factors,
-        scenario_realtime_factors,
-    )
-
     report["ours"]["scenario_realtime"] = scenario_realtime_factors(
         QUICK_DURATION_S if quick else DURATION_S, repeats=scenario_repeats
     )
     report["ours"]["panda_realtime"] = panda_realtime_factors(
         repeats=scenario_repeats, compare_python=not quick
     )
-    from kinrefine.analysis.tick_breakdown import scenario_tick_breakdowns
 
     report["ours"]["tick_breakdown"] = (
         scenario_tick_breakdowns(chunks=2, chunk_s=0.1)
@@ -620,7 +614,6 @@ def format_report(report: dict) -> str:
         f"(station / floor wall time {panda['station_over_floor_wall']:.1f}, "
         f"guided {panda['guided_over_floor_wall']:.1f})"
     )
-    from kinrefine.analysis.tick_breakdown import format_tick_breakdowns
 
     lines += format_tick_breakdowns(ours["tick_breakdown"])
     lines.append("  reproduction error on the demonstration (RMS / max):")

@@ -54,7 +54,7 @@ The command line sets ``OPENBLAS_NUM_THREADS=1`` unless the caller set it
 threads only slow down on a busy machine.
 
 Output in ``DIR``: each figure as ``NAME.pdf`` (vector) and ``NAME.png``
-(300 dpi), in the one style of :mod:`kinrefine.analysis.style`;
+(300 dpi), in the one style of :mod:`kinrefine.diagrams.style`;
 ``data/SOURCE/`` with each source's ``metrics.json`` (or
 ``stability.json``), the point sessions' ``scenario.yaml`` and the
 stability command's log; and ``figures.json``:
@@ -76,6 +76,7 @@ stability command's log; and ``figures.json``:
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import dataclasses
 import json
@@ -90,7 +91,17 @@ from kinrefine.analysis.progress import (
     format_duration,
     progress_wanted,
 )
-from kinrefine.systems.files import atomic_write_text
+from kinrefine.analysis.refinement_plots import (
+    plot_batch_against_recursive,
+    plot_convergence,
+    plot_speed_profile,
+)
+from kinrefine.analysis.stability_cli import add_stability_parser
+from kinrefine.models.files import atomic_write_text
+
+# Each source imports its scenario module when it is planned or run, on
+# purpose: every ``kinrefine`` command line imports this module (for its
+# parser), and the scenarios' Drake diagrams would add about 2 s to each.
 
 FIGURE_NAMES = (
     "pih_paths",
@@ -260,12 +271,8 @@ def _point_source(variant: str, quick: bool) -> _Source:
         command = f"kinrefine simulate point --variant {variant} --out data/{name}"
 
     def run(state: _Run) -> None:
-        from kinrefine.analysis.refinement_plots import (
-            plot_batch_against_recursive,
-            plot_speed_profile,
-        )
-        from kinrefine.cli import point_batch_baselines
         from kinrefine.diagrams.point_refinement import (
+            point_batch_baselines,
             run_point_refinement,
             write_metrics,
         )
@@ -300,8 +307,6 @@ def _point_source(variant: str, quick: bool) -> _Source:
 
 def _convergence_source() -> _Source:
     def run(state: _Run) -> None:
-        from kinrefine.analysis.refinement_plots import plot_convergence
-
         names = [f"point_{v}" for v in POINT_VARIANTS]
         metrics = {v: state.results[f"point_{v}"] for v in POINT_VARIANTS}
         state.plot("convergence", names, lambda p: plot_convergence(metrics, p))
@@ -387,14 +392,16 @@ def _stability_source(variant: str, quick: bool) -> _Source:
     options = ["--quick"] if quick else []
 
     def run(state: _Run) -> None:
-        from kinrefine.cli import main
-
         folder = state.data_dir(name)
         log = folder / "log.txt"
+        # ``kinrefine stability`` as the command line parses it.
+        parser = argparse.ArgumentParser(prog="kinrefine")
+        add_stability_parser(parser.add_subparsers(dest="command"))
+        args = parser.parse_args(
+            ["stability", "--variant", variant, "--out", str(folder), *options]
+        )
         with open(log, "w") as stream, contextlib.redirect_stdout(stream):
-            code = main(
-                ["stability", "--variant", variant, "--out", str(folder), *options]
-            )
+            code = args.run(args)
         if code != 0:
             raise RuntimeError(
                 f"kinrefine stability --variant {variant} failed ({code}): "

@@ -7,7 +7,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from kinrefine.analysis.style import (
+from kinrefine.diagrams.metrics import nearest
+from kinrefine.diagrams.style import (
     DOUBLE_COLUMN_WIDTH,
     SINGLE_COLUMN_WIDTH,
     paper_style,
@@ -17,81 +18,9 @@ from kinrefine.analysis.style import (
 DT = 1e-3
 
 
-def pass_policies(initial_policy, snapshots) -> list[tuple]:
-    """(label, policy, line style) of the policy before the session and after
-    each pass (``snapshots[1:]``, each with a ``"policy"``): the curves of the
-    robot scenarios' path figures, in the order and styles they share."""
-    policies = [("original", initial_policy, "--")]
-    policies += [
-        (f"after pass {i}", snapshot["policy"], "-")
-        for i, snapshot in enumerate(snapshots[1:], start=1)
-    ]
-    return policies
-
-
-def draw_policy_paths(
-    ax,
-    policies,
-    target,
-    step: float,
-    *,
-    plane=(0, 2),
-    to_frame=None,
-    from_progress: float = 0.0,
-    target_label: str = "intended",
-) -> None:
-    """The intended path and each policy's nu = 1 rollout, in one plane.
-
-    Args:
-        ax: the Axes.
-        policies: (label, CartesianDmp, line style), as :func:`pass_policies`.
-        target: the intended path (``p`` (K, 3) [m] and ``progress`` (K,)).
-        step: the rollouts' time step [s].
-        plane: the coordinates (i, j) of the horizontal and vertical axis.
-        to_frame: None, or a function mapping (K, 3) world points to the
-            plotted frame (e.g. the shoe's H frame).
-        from_progress: draw only the part of each path beyond this progress
-            (the part near the housing, for instance).
-        target_label: the legend's name for the intended path.
-    """
-    i, j = plane
-
-    def shown(points, progress):
-        points = np.asarray(points)
-        if to_frame is not None:
-            points = to_frame(points)
-        return points[np.asarray(progress) >= from_progress]
-
-    p = shown(target.p, target.progress)
-    ax.plot(p[:, i], p[:, j], color="k", lw=2.5, alpha=0.35, label=target_label)
-    for index, (label, policy, style) in enumerate(policies):
-        rollout = policy.rollout(step, 1.0, duration=policy.tau)
-        p = shown(rollout.p, rollout.progress)
-        ax.plot(p[:, i], p[:, j], ls=style, color=f"C{index % 8}", label=label)
-
-
-def draw_bore_section(
-    ax, centre, top: float, half_width: float, depth: float, label: str
-) -> None:
-    """A hole's section in a vertical plane: two walls of ``depth`` from
-    ``top`` at ``centre`` +- ``half_width``, and its floor (labelled)."""
-    for sign in (-1.0, 1.0):
-        wall = centre + sign * half_width
-        ax.plot([wall, wall], [top, top - depth], color="0.3", lw=2.0)
-    ax.plot(
-        [centre - half_width, centre + half_width],
-        [top - depth] * 2,
-        color="0.3",
-        lw=2.0,
-        label=label,
-    )
-
-
 def plot_paths(result, path_without_suffix, title: str | None = None) -> list[Path]:
     """The policy before and after each pass against the target path (3D and
     the distance to the target along the path)."""
-    from kinrefine.diagrams.point_refinement import _nearest
-
     with paper_style():
         figure = plt.figure(figsize=(DOUBLE_COLUMN_WIDTH, 3.4), layout="constrained")
         left, right = figure.subfigures(1, 2, width_ratios=(1.0, 1.1))
@@ -107,7 +36,7 @@ def plot_paths(result, path_without_suffix, title: str | None = None) -> list[Pa
             style = {"ls": "--"} if index == 0 else {}
             colour = f"C{index % 8}"
             ax3d.plot(*rollout.p.T, color=colour, label=label, **style)
-            distance, _ = _nearest(rollout.p, result.target.p)
+            distance, _ = nearest(rollout.p, result.target.p)
             ax_err.plot(
                 rollout.progress, distance * 1e3, color=colour, label=label, **style
             )
@@ -223,14 +152,12 @@ def plot_batch_against_recursive(
     ``batch_by_label`` maps a legend label (how the batch baseline was
     replayed) to its refined policy.
     """
-    from kinrefine.diagrams.point_refinement import _nearest
-
     with paper_style():
         figure, ax = plt.subplots(
             figsize=(SINGLE_COLUMN_WIDTH, 2.6), layout="constrained"
         )
         rollout = recursive.rollout(DT, 1.0, duration=recursive.tau)
-        distance, _ = _nearest(rollout.p, target.p)
+        distance, _ = nearest(rollout.p, target.p)
         ax.plot(
             rollout.progress,
             distance * 1e3,
@@ -240,7 +167,7 @@ def plot_batch_against_recursive(
         )
         for index, (label, policy) in enumerate(batch_by_label.items()):
             rollout = policy.rollout(DT, 1.0, duration=policy.tau)
-            distance, _ = _nearest(rollout.p, target.p)
+            distance, _ = nearest(rollout.p, target.p)
             ax.plot(
                 rollout.progress,
                 distance * 1e3,

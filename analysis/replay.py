@@ -42,8 +42,12 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 
+from kinrefine.diagrams.dual_lwr import DualLwrPolesResult, add_dual_lwr_scene
+from kinrefine.diagrams.panda_grinding import PandaGrindingResult, add_grinding_scene
+from kinrefine.diagrams.panda_refinement import PandaPihResult, add_pih_scene
+from kinrefine.diagrams.ur10_assembly import Ur10AssemblyResult, add_ur10_scene
+from kinrefine.models.files import atomic_write_text
 from kinrefine.systems.cdmp import IDX
-from kinrefine.systems.files import atomic_write_text
 
 DEFAULT_REPLAY_FPS = 15.0
 """Frames per second of a replay: smooth enough to follow the operator's
@@ -462,8 +466,6 @@ def panda_pih_replay_html(result, *, fps: float = DEFAULT_REPLAY_FPS, meshcat=No
 
     Returns (html, statistics) as :func:`robot_replay_html`.
     """
-    from kinrefine.diagrams.panda_refinement import add_pih_scene
-
     if result.scenario is None:
         raise ValueError("the result carries no scenario to rebuild the scene from")
 
@@ -495,7 +497,6 @@ def panda_grinding_replay_html(
 
     Returns (html, statistics) as :func:`robot_replay_html`.
     """
-    from kinrefine.diagrams.panda_grinding import add_grinding_scene
 
     def build_scene(builder):
         scene = add_grinding_scene(builder, result.scenario, "second")
@@ -538,8 +539,6 @@ def dual_lwr_poles_replay_html(
 
     Returns (html, statistics) as :func:`robot_replay_html`.
     """
-    from kinrefine.diagrams.dual_lwr import add_dual_lwr_scene
-
     station = result.station.scenario
 
     def build_scene(builder):
@@ -566,8 +565,6 @@ def dual_lwr_poles_replay_html(
 def _add_ur10_scene(builder, scenario):
     """The ``ur10-assembly`` station's plant and SceneGraph
     (:func:`~kinrefine.diagrams.ur10_assembly.add_ur10_scene`)."""
-    from kinrefine.diagrams.ur10_assembly import add_ur10_scene
-
     scene = add_ur10_scene(builder, scenario)
     return scene["plant"], scene["scene_graph"], scene["robot"].model_instance
 
@@ -606,11 +603,6 @@ def write_robot_replay(result, path, *, fps: float = DEFAULT_REPLAY_FPS):
     """Write the replay of a robot scenario's result (``panda-pih``,
     ``panda-grinding``, ``ur10-assembly``, ``dual-lwr-poles``) to ``path``
     (atomically); returns (path, statistics)."""
-    from kinrefine.diagrams.dual_lwr import DualLwrPolesResult
-    from kinrefine.diagrams.panda_grinding import PandaGrindingResult
-    from kinrefine.diagrams.panda_refinement import PandaPihResult
-    from kinrefine.diagrams.ur10_assembly import Ur10AssemblyResult
-
     if isinstance(result, PandaPihResult):
         html, statistics = panda_pih_replay_html(result, fps=fps)
     elif isinstance(result, PandaGrindingResult):

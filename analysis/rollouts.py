@@ -12,10 +12,10 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+from kinrefine.models.files import atomic_write_text
+from kinrefine.models.quaternions import quat_log_array, quat_multiply_array
 from kinrefine.systems.cdmp import CdmpRollout
-from kinrefine.systems.files import atomic_write_text
-from kinrefine.systems.quaternions import quat_log_array, quat_multiply_array
 
 ROLLOUT_CSV_HEADER = "t,progress,direction,nu,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz"
 

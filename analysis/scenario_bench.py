@@ -191,6 +191,18 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from kinrefine.diagrams import dual_lwr, panda_grinding, panda_refinement, ur10_assembly
+from kinrefine.diagrams.station_run import run_autonomously
+from kinrefine.models.demonstrations import peg_in_hole_approach
+from kinrefine.systems import station_backend
+from kinrefine.systems.cdmp import CartesianDmp
+from kinrefine.systems.station_backend import default_backend
+from kinrefine.systems.stiff_arm import (
+    StiffArmParams,
+    make_controller_plant,
+    set_reflected_inertia,
+)
+
 DURATION_S = 3.0
 """Simulated seconds of each station window and its floor."""
 
@@ -300,121 +312,90 @@ def _executing(run) -> None:
 
 def _panda_pih() -> tuple[ScenarioBench, Callable[[str | None], TimedWindow]]:
     """The ``panda-pih`` row and the start of its guided pass."""
-    from kinrefine.diagrams.panda_refinement import (
-        AUTONOMOUS_SETTLE_S,
-        TIME_STEP,
-        PandaPihScenario,
-        _start,
-        add_pih_scene,
-        make_panda_station,
-    )
-    from kinrefine.diagrams.station_run import run_autonomously
-    from kinrefine.models.demonstrations import peg_in_hole_approach
-    from kinrefine.systems.cdmp import CartesianDmp
-    from kinrefine.systems.station_backend import station_backend
-
-    scenario = PandaPihScenario()
+    scenario = panda_refinement.PandaPihScenario()
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
 
     def build(backend):
-        with station_backend(backend):
-            station = make_panda_station(dmp, scenario)
-        return station, _start(station)
+        with station_backend.station_backend(backend):
+            station = panda_refinement.make_panda_station(dmp, scenario)
+        return station, panda_refinement.start_run(station)
 
     def free(backend):
         _, run = build(backend)
         _executing(run)
-        return _station_window(run, TIME_STEP)
+        return _station_window(run, panda_refinement.TIME_STEP)
 
     def guided(backend):
         # As run_panda_pih starts its first pass; the attempt is not timed.
         station, run = build(backend)
         q0 = station.plant.GetPositions(station.plant.GetMyContextFromRoot(run.root))
         attempt = run_autonomously(
-            run, 1.5 * dmp.tau, chunk=0.02, settle_s=AUTONOMOUS_SETTLE_S
+            run,
+            1.5 * dmp.tau,
+            chunk=0.02,
+            settle_s=panda_refinement.AUTONOMOUS_SETTLE_S,
         )
         if not attempt["tripped"]:
             raise RuntimeError("the attempt did not trip: no guided pass to time")
         station.stack.SetGain(run.stack_context, station.K_l)
         station.operator.TakeHold(run.operator_context, run.progress())
-        return TimedWindow(run.simulator, run.time, q0, TIME_STEP, lambda: None)
+        return TimedWindow(
+            run.simulator, run.time, q0, panda_refinement.TIME_STEP, lambda: None
+        )
 
     row = ScenarioBench(
         window="free motion: the policy executed on its own from its start "
         "(nu_cmd = 1, K_l = 0), the peg above the plate (it reaches it at "
         "4.4 s)",
         start=free,
-        add_scene=lambda builder: add_pih_scene(builder, scenario, dmp)["plant"],
+        add_scene=lambda builder: panda_refinement.add_pih_scene(
+            builder, scenario, dmp
+        )["plant"],
         target_realtime_factor=TARGET_REALTIME_FACTOR,
     )
     return row, guided
 
 
 def _panda_grinding() -> ScenarioBench:
-    from kinrefine.diagrams.panda_grinding import (
-        TIME_STEP,
-        PandaGrindingScenario,
-        _start,
-        add_grinding_scene,
-        fit_policy,
-        make_grinding_station,
-    )
-    from kinrefine.systems.station_backend import station_backend
-
-    scenario = PandaGrindingScenario()
-    dmp = fit_policy(scenario)
+    scenario = panda_grinding.PandaGrindingScenario()
+    dmp = panda_grinding.fit_policy(scenario)
 
     def start(backend):
         # The session's initial replay: the first shoe's policy on the second.
-        with station_backend(backend):
-            station = make_grinding_station(
+        with station_backend.station_backend(backend):
+            station = panda_grinding.make_grinding_station(
                 dmp, scenario, shoe_variant="second", with_operator=False
             )
-        run = _start(station, operator_holds=False)
+        run = panda_grinding.start_run(station, operator_holds=False)
         _executing(run)
-        return _station_window(run, TIME_STEP)
+        return _station_window(run, panda_grinding.TIME_STEP)
 
     return ScenarioBench(
         window="grinding: the policy executed on its own from its start "
         "(nu_cmd = 1, K_l = 0), the drum pressing the second shoe from the "
         "first instant (the session's initial replay)",
         start=start,
-        add_scene=lambda builder: add_grinding_scene(builder, scenario, "second")[
-            "plant"
-        ],
+        add_scene=lambda builder: panda_grinding.add_grinding_scene(
+            builder, scenario, "second"
+        )["plant"],
         target_realtime_factor=TARGET_REALTIME_FACTOR,
     )
 
 
 def _ur10_assembly() -> ScenarioBench:
-    from kinrefine.diagrams.ur10_assembly import (
-        TIME_STEP,
-        Ur10AssemblyScenario,
-        _start,
-        add_ur10_scene,
-        fit_policy,
-        make_ur10_station,
-    )
-    from kinrefine.systems.station_backend import station_backend
-    from kinrefine.systems.stiff_arm import (
-        StiffArmParams,
-        make_controller_plant,
-        set_reflected_inertia,
-    )
-
-    scenario = Ur10AssemblyScenario()
-    dmp = fit_policy(scenario)
+    scenario = ur10_assembly.Ur10AssemblyScenario()
+    dmp = ur10_assembly.fit_policy(scenario)
 
     def start(backend):
-        with station_backend(backend):
-            station = make_ur10_station(dmp, scenario)
-        run = _start(station)
+        with station_backend.station_backend(backend):
+            station = ur10_assembly.make_ur10_station(dmp, scenario)
+        run = ur10_assembly.start_run(station)
         _executing(run)
-        return _station_window(run, TIME_STEP)
+        return _station_window(run, ur10_assembly.TIME_STEP)
 
     def add_scene(builder):
-        scene = add_ur10_scene(builder, scenario)
+        scene = ur10_assembly.add_ur10_scene(builder, scenario)
         plant, robot = scene["plant"], scene["robot"]
         # The station's stiff arm gives the plant's actuators the drives'
         # reflected inertia (make_stiff_arm): the same plant needs it too.
@@ -438,21 +419,13 @@ def _ur10_assembly() -> ScenarioBench:
 
 
 def _dual_lwr_poles() -> ScenarioBench:
-    from kinrefine.diagrams.dual_lwr import (
-        DualLwrPolesScenario,
-        add_dual_lwr_scene,
-        make_poles_station,
-        poles_station_scenario,
-    )
-    from kinrefine.systems.station_backend import station_backend
-
-    scenario = DualLwrPolesScenario()
-    station_scenario = poles_station_scenario(scenario)
+    scenario = dual_lwr.DualLwrPolesScenario()
+    station_scenario = dual_lwr.poles_station_scenario(scenario)
 
     def start(backend):
         # The station as run_dual_lwr_poles builds it: the session's learner.
-        with station_backend(backend):
-            station = make_poles_station(scenario, scenario.passes).station
+        with station_backend.station_backend(backend):
+            station = dual_lwr.make_poles_station(scenario, scenario.passes).station
         simulator = Simulator(station.diagram)
         root = simulator.get_mutable_context()
         station.plant.SetPositions(
@@ -479,9 +452,9 @@ def _dual_lwr_poles() -> ScenarioBench:
         "displacement, eq 23; nothing moves it without a hand), the learner "
         "on, no contact; plant and controllers at 0.5 ms",
         start=start,
-        add_scene=lambda builder: add_dual_lwr_scene(builder, station_scenario)[
-            "plant"
-        ],
+        add_scene=lambda builder: dual_lwr.add_dual_lwr_scene(
+            builder, station_scenario
+        )["plant"],
     )
 
 
@@ -637,10 +610,8 @@ def _figures(duration, wall, cpu, time_step) -> dict:
     }
 
 
-def _warm_up_kernels():
+def warm_up_kernels():
     """Load (or compile) the station kernels outside any timed window."""
-    from kinrefine.systems import station_backend
-
     kernels = station_backend.kernels()
     if kernels is not None:
         kernels.warm_up()
@@ -661,9 +632,7 @@ def scenario_realtime_factors(
     compares the station's realtime factor (wall, best run) with the
     target where the scenario has one, else None.
     """
-    from kinrefine.systems.station_backend import default_backend
-
-    _warm_up_kernels()
+    warm_up_kernels()
     benches = scenario_benches(names)
     best = {name: {"station": None, "floor": None} for name in benches}
     time_steps, drifts = {}, {name: 0.0 for name in benches}
@@ -728,9 +697,7 @@ def panda_realtime_factors(
     station systems' Python backend, interleaved with the compiled ones
     (the same machine state for both).
     """
-    from kinrefine.systems import station_backend
-
-    kernels = _warm_up_kernels()
+    kernels = warm_up_kernels()
     row, guided = _panda_pih()
     backends = [station_backend.default_backend()]
     if compare_python and backends[0] != "python":

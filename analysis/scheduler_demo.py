@@ -92,13 +92,14 @@ from kinrefine.analysis.stability_multibody import (
     add_multibody_admittance_loop,
     add_station_admittance_loop,
 )
+from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, save_figure
 from kinrefine.models.environments import DEFAULT_STIFFNESS, effective_normal_stiffness
+from kinrefine.models.validation import positive_finite
 from kinrefine.systems.gain_scheduler import (
     GainScheduler,
     GainSchedulerParams,
     LoopModel,
 )
-from kinrefine.systems.validation import positive_finite
 
 GAIN_POLICIES = ("scheduled", "free_motion", "safe")
 """The gains of :func:`run_stiffness_jump` (module docstring)."""
@@ -533,8 +534,6 @@ def scheduler_report(demo: SchedulerDemo) -> dict:
 def plot_scheduler_demo(report: dict, path_without_suffix):
     """|F|, K_l and k_env_hat against t for the three passes."""
     import matplotlib.pyplot as plt
-
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, save_figure
 
     figure, axes = plt.subplots(3, 1, figsize=(DOUBLE_COLUMN_WIDTH, 5.0), sharex=True)
     t_jump = report["scenario"]["t_jump"]

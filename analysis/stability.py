@@ -165,7 +165,15 @@ from kinrefine.analysis.admittance_loop import (
     jacobian_function,
     simulate_admittance_loop,
 )
-from kinrefine.systems.validation import as_array, positive_finite
+from kinrefine.models.validation import as_array, positive_finite
+from kinrefine.systems.gain_scheduler import (
+    GainSchedulerParams,
+    LoopModel,
+    estimator_step,
+    initial_estimator_state,
+    scheduled_gain,
+    stiffness_estimate,
+)
 
 CRITICAL_GAIN_METHODS = (
     "analytic",
@@ -207,7 +215,7 @@ def _expm(M):
     return result
 
 
-def _zoh(A, B, T):
+def zoh(A, B, T):
     """Exact zero-order-hold discretisation (Phi, Gamma) of x' = A x + B u."""
     n = A.shape[0]
     m = B.shape[1]
@@ -231,18 +239,18 @@ def _arm_blocks(params: AdmittanceLoopParams):
         ]
     )
     B = np.array([[0.0], [params.k_robot / m]])
-    Phi, Gamma = _zoh(A, B, params.time_step)
+    Phi, Gamma = zoh(A, B, params.time_step)
     return Phi, Gamma[:, 0], np.array([-params.k_env, -params.c_env])
 
 
-def _cdmp_blocks(params: AdmittanceLoopParams):
+def cdmp_blocks(params: AdmittanceLoopParams):
     """ZOH (Phi_c, Gamma_c) of eqs (1)-(2) on [p, z], input f, and C_p."""
     w = params.cdmp_rate
     alpha_z = params.gains.alpha_z
     alpha_beta = alpha_z * params.gains.beta_z
     A = w * np.array([[0.0, 1.0], [-alpha_beta, -alpha_z]])
     B = w * np.array([[0.0], [1.0]])
-    Phi, Gamma = _zoh(A, B, params.time_step)
+    Phi, Gamma = zoh(A, B, params.time_step)
     return Phi, Gamma[:, 0], np.array([1.0, 0.0])
 
 
@@ -261,7 +269,7 @@ def discrete_model_parts(params: AdmittanceLoopParams):
     d = params.sensor_delay_steps
     n = 5 + d
     Phi_m, Gamma_m, C_F = _arm_blocks(params)
-    Phi_c, Gamma_c, _ = _cdmp_blocks(params)
+    Phi_c, Gamma_c, _ = cdmp_blocks(params)
     A0 = np.zeros((n, n))
     A0[0:2, 0:2] = Phi_m
     A0[0:2, 2] = Gamma_m
@@ -292,7 +300,7 @@ def dominant_model(params: AdmittanceLoopParams, K_l: float) -> np.ndarray:
     sensor undelayed: F_k = -k_eff p_k.  The full model is
     :func:`discrete_model`.
     """
-    Phi_c, Gamma_c, C_p = _cdmp_blocks(params)
+    Phi_c, Gamma_c, C_p = cdmp_blocks(params)
     A = np.zeros((3, 3))
     A[0:2, 0:2] = Phi_c
     A[0:2, 2] = Gamma_c
@@ -349,7 +357,7 @@ def characteristic_polynomial(params: AdmittanceLoopParams, K_l: float) -> np.nd
     built without eigenvalues, for :func:`jury_stable`.
     """
     Phi_m, Gamma_m, C_F = _arm_blocks(params)
-    Phi_c, Gamma_c, C_p = _cdmp_blocks(params)
+    Phi_c, Gamma_c, C_p = cdmp_blocks(params)
     delay = np.zeros(params.sensor_delay_steps + 1)
     delay[0] = 1.0
     loop_open = _polynomial_times(
@@ -381,7 +389,7 @@ def jury_stable(coefficients) -> bool:
 
 
 # --------------------------------------------------------- critical gain
-def _bisect(is_stable, guess: float, rtol: float) -> float:
+def bisect_stable_gain(is_stable, guess: float, rtol: float) -> float:
     """Largest stable gain, stable set (0, K*), starting near ``guess``."""
     lo, hi = 0.5 * guess, 2.0 * guess
     while not is_stable(lo):
@@ -415,7 +423,7 @@ def critical_gain(params: AdmittanceLoopParams, *, rtol: float = 1e-6) -> float:
     def is_stable(K):
         return np.max(np.abs(np.linalg.eigvals(A0 + K * E))) < 1.0
 
-    return _bisect(is_stable, critical_gain_closed_form(params), rtol)
+    return bisect_stable_gain(is_stable, critical_gain_closed_form(params), rtol)
 
 
 def critical_gain_jury_test(
@@ -424,7 +432,7 @@ def critical_gain_jury_test(
     """K_l* by bisection on :func:`jury_stable` of the characteristic polynomial."""
     if _open_loop(params):
         return math.inf
-    return _bisect(
+    return bisect_stable_gain(
         lambda K: jury_stable(characteristic_polynomial(params, K)),
         critical_gain_closed_form(params),
         rtol,
@@ -438,7 +446,7 @@ def critical_gain_drake(params: AdmittanceLoopParams, *, rtol: float = 1e-6) -> 
     if _open_loop(params):
         return math.inf
     jacobian = jacobian_function(params)
-    return _bisect(
+    return bisect_stable_gain(
         lambda K: np.max(np.abs(np.linalg.eigvals(jacobian(K)))) < 1.0,
         critical_gain_closed_form(params),
         rtol,
@@ -485,7 +493,7 @@ def critical_gain_jury(params: AdmittanceLoopParams) -> float:
     """Closed form (c): Jury's binding condition on the sampled cubic."""
     if _open_loop(params):
         return math.inf
-    Phi, Gamma, C = _cdmp_blocks(params)
+    Phi, Gamma, C = cdmp_blocks(params)
     gains = params.gains
     # Normalised so that b1 + b2 = 1 + e1 + e0 (unit static gain f / (ab) -> p).
     b1, b2 = gains.alpha_z * gains.beta_z * _numerator(Phi, Gamma, C)
@@ -802,15 +810,6 @@ def simulate_stiffness_jump(
         scheduler: :class:`GainSchedulerParams` (defaults with this loop's
             k_robot, omega_n, tau, rho, delay if None).
     """
-    from kinrefine.systems.gain_scheduler import (
-        GainSchedulerParams,
-        LoopModel,
-        estimator_step,
-        initial_estimator_state,
-        scheduled_gain,
-        stiffness_estimate,
-    )
-
     scheduled = isinstance(gain, str)
     if scheduled and gain != "scheduled":
         raise ValueError(f"gain must be a number or 'scheduled', got {gain!r}")
@@ -832,7 +831,7 @@ def simulate_stiffness_jump(
         p = replace(params, k_env=float(k_env))
         A0, E = discrete_model_parts(p)
         phases.append((A0, E, float(k_env)))
-    _, Gamma_c, _ = _cdmp_blocks(params)
+    _, Gamma_c, _ = cdmp_blocks(params)
     goal_input = np.zeros(A0.shape[0])
     goal_input[2:4] = Gamma_c * params.gains.alpha_z * params.gains.beta_z
     x_rest = params.k_robot * penetration / (params.k_robot + k_before)

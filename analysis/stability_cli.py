@@ -79,7 +79,7 @@ the scheduled, the free-motion and the safe fixed gain.  It writes
 ``scheduler_stiffness_jump`` (F, K_l and k_env_hat against t) and prints
 the three passes' numbers (:func:`scheduler_summary`).
 
-Figures (PDF and PNG, :mod:`kinrefine.analysis.style`) per loop:
+Figures (PDF and PNG, :mod:`kinrefine.diagrams.style`) per loop:
 ``{loop}_stability_map`` (spectral radius over (k_env, gain) with the
 critical-gain curve), ``{loop}_critical_gain`` (every method on one plot)
 and ``{loop}_eigenvalue_loci`` (the loci in the z-plane with the unit
@@ -99,20 +99,20 @@ from pathlib import Path
 
 import numpy as np
 
-from kinrefine.analysis import stability, stability_variants
+from kinrefine.analysis import scheduler_demo, stability, stability_variants
 from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
 from kinrefine.analysis.stability_multibody import (
     TIME_DOMAIN_K_ENV,
     MultibodyLoop,
     confirm_multibody_in_time_domain,
 )
-from kinrefine.analysis.style import (
+from kinrefine.diagrams.style import (
     DOUBLE_COLUMN_WIDTH,
     SINGLE_COLUMN_WIDTH,
     paper_style,
     save_figure,
 )
-from kinrefine.systems.files import atomic_write_bytes
+from kinrefine.models.files import atomic_write_bytes
 
 VARIANT_ROBOTS = {"a": ("panda", "lwr4"), "b": ("ur10",), "c": ("lwr4", "panda")}
 """The robots each variant can be run with; the first is the paper's."""
@@ -574,8 +574,6 @@ def scheduler_summary(report: dict) -> str:
 
 def command_scheduler_demo(args) -> int:
     """``--scheduler-demo``: write scheduler.json and its figure."""
-    from kinrefine.analysis import scheduler_demo
-
     if args.variant != "b" or args.robot not in (None, "ur10"):
         print("kinrefine stability: --scheduler-demo is variant b on the ur10")
         return 2

@@ -120,7 +120,7 @@ from kinrefine.analysis.admittance_loop import (
     LoopRun,
 )
 from kinrefine.analysis.stability import (
-    _bisect,
+    bisect_stable_gain,
     critical_gain,
     critical_gain_closed_form,
     judge_run,
@@ -128,6 +128,7 @@ from kinrefine.analysis.stability import (
 )
 from kinrefine.models.tools import add_tool
 from kinrefine.models.ur10 import add_ur10
+from kinrefine.models.validation import as_array, finite, positive_finite
 from kinrefine.systems.stiff_arm import (
     UR10_REFLECTED_INERTIA,
     StiffArmParams,
@@ -137,7 +138,6 @@ from kinrefine.systems.stiff_arm import (
     natural_frequency,
     tcp_compliance,
 )
-from kinrefine.systems.validation import as_array, finite, positive_finite
 
 
 @dataclass(frozen=True)
@@ -589,7 +589,7 @@ class MultibodyLoop:
             return math.inf
         A0, E = self.parts(k_env, c_env)
         reduced = replace(self.reduced_params(), k_env=float(k_env), c_env=c_env)
-        return _bisect(
+        return bisect_stable_gain(
             lambda K: np.max(np.abs(np.linalg.eigvals(A0 + K * E))) < 1.0,
             critical_gain_closed_form(reduced),
             rtol,

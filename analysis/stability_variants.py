@@ -120,9 +120,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from kinrefine.analysis.admittance_loop import DEFAULT_RLS_GAIN
-from kinrefine.analysis.stability import _cdmp_blocks, _zoh
+from kinrefine.analysis.stability import cdmp_blocks, zoh
+from kinrefine.models.validation import as_array, finite, positive_finite
 from kinrefine.systems.cdmp import DmpGains
-from kinrefine.systems.validation import as_array, finite, positive_finite
 
 LOOPS = ("phase_force", "phase_displacement", "displacement_learning")
 """The loop kinds: eq (18) phase loop (variant a, tangent), eq (23) phase
@@ -231,7 +231,7 @@ def _arm(params: CompliantLoopParams):
         ]
     )
     B = np.array([[0.0], [params.k_robot / m]])
-    Phi, Gamma = _zoh(A, B, params.time_step)
+    Phi, Gamma = zoh(A, B, params.time_step)
     return Phi, Gamma[:, 0]
 
 
@@ -264,7 +264,7 @@ def discrete_model_parts(params: CompliantLoopParams):
     else:
         C[0], C[2] = 1.0, -1.0
     if learning:
-        Phi_c, Gamma_c, _ = _cdmp_blocks(params)
+        Phi_c, Gamma_c, _ = cdmp_blocks(params)
         A0[2:4, 2:4] = Phi_c
         A0[2:4, 4] = Gamma_c
         A0[4, 4] = 1.0

@@ -46,6 +46,8 @@ from contextlib import contextmanager
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.framework import ValueProducer as _ValueProducer
 
+from kinrefine.analysis.scenario_bench import scenario_benches, warm_up_kernels
+
 # Where each Declare* method takes its callback: (position, keyword).
 _CALLBACK_ARGUMENTS = {
     "DeclareVectorOutputPort": (2, "calc"),
@@ -277,9 +279,7 @@ def scenario_tick_breakdowns(
     :func:`~kinrefine.analysis.scenario_bench.scenario_realtime_factors`
     (its ``window`` text says what runs), with the default station backend.
     """
-    from kinrefine.analysis.scenario_bench import _warm_up_kernels, scenario_benches
-
-    _warm_up_kernels()
+    warm_up_kernels()
     benches = scenario_benches(names)
     report = {}
     for name, bench in benches.items():

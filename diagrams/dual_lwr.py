@@ -258,6 +258,7 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
+from kinrefine.diagrams.path_plots import draw_policy_paths, pass_policies
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
 from kinrefine.diagrams.scenario_files import (
     check_choice,
@@ -268,6 +269,7 @@ from kinrefine.diagrams.scenario_files import (
 )
 from kinrefine.models.environments import add_pole_socket
 from kinrefine.models.lwr4 import add_dual_lwr4
+from kinrefine.models.quaternions import quat_exp, quat_multiply
 from kinrefine.models.tools import add_tool
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.cdmp_system import BidirectionalCdmp
@@ -290,7 +292,6 @@ from kinrefine.systems.human_operator import (
 )
 from kinrefine.systems.phase_controller import PhaseControllerParams
 from kinrefine.systems.point_wrench_applier import PointWrenchApplier
-from kinrefine.systems.quaternions import quat_exp, quat_multiply
 from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import REGRESSORS, RlsParams, displacement_gain
 from kinrefine.systems.tcp_signals import ContactForceOnBody
@@ -1438,10 +1439,11 @@ def write_outputs(result: DualLwrPolesResult, out_dir) -> list[Path]:
 
 def plot_poles(result: DualLwrPolesResult, path_without_suffix) -> list[Path]:
     """Original, refined and intended absolute paths; the relative error."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.refinement_plots import draw_policy_paths, pass_policies
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 
     tolerances = result.metrics["tolerances"]
     policies = pass_policies(result.initial_policy, result.snapshots)

@@ -194,9 +194,10 @@ from pydrake.systems.primitives import (
 from scipy.ndimage import median_filter
 
 from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes, run_pass_plan
+from kinrefine.diagrams.path_plots import draw_policy_paths, pass_policies
 from kinrefine.diagrams.point_refinement import (
-    _speed_profile_from_logs,
     policy_error,
+    speed_profile_from_logs,
     write_metrics,
 )
 from kinrefine.diagrams.scenario_files import (
@@ -690,7 +691,7 @@ def solve_start_configuration(station: GrindingStation, plant_context) -> np.nda
 
 
 START_SETTLE_S = 0.3
-"""How long the arm rests on the shoe before a run starts [s] (:func:`_start`)."""
+"""How long the arm rests on the shoe before a run starts [s] (:func:`start_run`)."""
 
 START_SETTLED_SPEED = 2e-3
 """The drum's speed [m/s] under which the settled arm counts as at rest: the
@@ -727,7 +728,7 @@ def settled_start_configuration(station: GrindingStation) -> np.ndarray:
     return plant.GetPositions(plant_context, robot.model_instance).copy()
 
 
-def _start(station: GrindingStation, *, operator_holds: bool) -> StationRun:
+def start_run(station: GrindingStation, *, operator_holds: bool) -> StationRun:
     """The station at rest on the shoe (:func:`settled_start_configuration`).
 
     Placed with the face just touching the shoe, the arm's spring is
@@ -800,7 +801,7 @@ def replay_policy(
     station = make_grinding_station(
         policy, scenario, shoe_variant=shoe_variant, with_operator=False
     )
-    run = _start(station, operator_holds=False)
+    run = start_run(station, operator_holds=False)
     outcome = run_autonomously(run, 3.0 * policy.tau, chunk=0.05, settle_s=0.3)
     logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
     metrics = force_along_path(logs, outcome["start"], outcome["end"], scenario)
@@ -873,7 +874,7 @@ def run_panda_grinding(
         sim_replays += metrics[name]["duration_s"]
 
     station = make_grinding_station(dmp, scenario, shoe_variant="second")
-    run = _start(station, operator_holds=True)
+    run = start_run(station, operator_holds=True)
     stack = station.stack
     wall_start = time.perf_counter()
     snapshots = [{"time": 0.0, "policy": dmp, "wall": 0.0}]
@@ -936,7 +937,7 @@ def run_panda_grinding(
 
     final = refined
     if velocity_started is not None:
-        final, velocity_metrics = _speed_profile_from_logs(
+        final, velocity_metrics = speed_profile_from_logs(
             refined, logs, velocity_started, scenario
         )
         duration = session_end - velocity_started
@@ -996,10 +997,11 @@ def write_outputs(result: PandaGrindingResult, out) -> list[Path]:
 def plot_grinding_paths(result: PandaGrindingResult, path_without_suffix) -> list[Path]:
     """Original and refined paths of E, the intended one and both shoes, in
     the path's plane (H's x-z plane)."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.refinement_plots import draw_policy_paths, pass_policies
-    from kinrefine.analysis.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
 
     scenario = result.scenario
     X_HW = scenario.X_WH.inverse()
@@ -1042,9 +1044,11 @@ def plot_force_along_path(
     result: PandaGrindingResult, path_without_suffix
 ) -> list[Path]:
     """Contact force against progress in the replays, with the band."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
 
     scenario = result.scenario
     low, high = scenario.band_N

@@ -204,9 +204,14 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
+from kinrefine.diagrams.path_plots import (
+    draw_bore_section,
+    draw_policy_paths,
+    pass_policies,
+)
 from kinrefine.diagrams.point_refinement import (
-    _speed_profile_from_logs,
     policy_error,
+    speed_profile_from_logs,
     write_metrics,
 )
 from kinrefine.diagrams.scenario_files import (
@@ -713,7 +718,9 @@ def solve_start_configuration(station: PandaStation, plant_context) -> np.ndarra
     )
 
 
-def _start(station: PandaStation) -> StationRun:
+def start_run(station: PandaStation) -> StationRun:
+    """The station in a fresh Simulator at the start configuration, ready
+    for a session or a replay."""
     return start_station(station, solve_start_configuration)
 
 
@@ -754,7 +761,7 @@ def run_panda_pih(
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
     station = make_panda_station(dmp, scenario)
-    run = _start(station)
+    run = start_run(station)
     wall_start = time.perf_counter()
 
     attempt = run_autonomously(
@@ -827,7 +834,7 @@ def run_panda_pih(
     final = refined
     velocity_metrics = None
     if velocity_started is not None:
-        final, velocity_metrics = _speed_profile_from_logs(
+        final, velocity_metrics = speed_profile_from_logs(
             refined, logs, velocity_started, scenario
         )
         phases["velocity"] = (velocity_started, session_end)
@@ -911,7 +918,7 @@ def replay_policy(
     """
     quiet = dataclasses.replace(scenario, passes=[], velocity_profile=[])
     station = make_panda_station(policy, quiet, hole_for=hole_for)
-    run = _start(station)
+    run = start_run(station)
     outcome = run_autonomously(
         run, 3.0 * policy.tau, chunk=0.02, settle_s=AUTONOMOUS_SETTLE_S
     )
@@ -1013,14 +1020,11 @@ def write_outputs(result: PandaPihResult, out) -> list[Path]:
 
 def plot_panda_paths(result: PandaPihResult, path_without_suffix) -> list[Path]:
     """Original and refined positional paths of E, the intended one, the hole."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.refinement_plots import (
-        draw_bore_section,
-        draw_policy_paths,
-        pass_policies,
-    )
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 
     scenario = result.metrics["scenario"]
     side = 0.03 + scenario["clearance_m"]
@@ -1049,9 +1053,11 @@ def plot_panda_paths(result: PandaPihResult, path_without_suffix) -> list[Path]:
 
 def plot_panda_signals(result: PandaPihResult, path_without_suffix) -> list[Path]:
     """Contact force, nu and progress over the session and the replay."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 
     limit = result.metrics["scenario"]["force_limit_N"]
     with paper_style():

@@ -54,18 +54,19 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from kinrefine.analysis.metrics import forward_reverse_consistency
+from kinrefine.diagrams.metrics import forward_reverse_consistency, nearest
 from kinrefine.diagrams.pass_plan import (
     LegProgress,
     expected_plan_durations,
     run_pass_plan,
 )
 from kinrefine.models.demonstrations import peg_in_hole_approach
+from kinrefine.models.files import atomic_write_text
+from kinrefine.models.quaternions import rotation_angle_between
 from kinrefine.systems.batch_regression import batch_refinement
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.cdmp_system import BidirectionalCdmp
 from kinrefine.systems.displacements import Displacement
-from kinrefine.systems.files import atomic_write_text
 from kinrefine.systems.free_body_impedance import FreeBodyImpedance, ImpedanceGains
 from kinrefine.systems.frenet_serret import FrenetSerretFrame, frame_at_path_start
 from kinrefine.systems.human_operator import (
@@ -76,7 +77,6 @@ from kinrefine.systems.human_operator import (
 )
 from kinrefine.systems.phase_controller import PhaseController, PhaseControllerParams
 from kinrefine.systems.plant_adapters import FreeBodyState, SpatialForceApplier
-from kinrefine.systems.quaternions import rotation_angle_between
 from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import (
     REGRESSORS,
@@ -667,8 +667,8 @@ def make_point_diagram(
 def policy_error(dmp: CartesianDmp, target: TargetPath) -> dict:
     """Distance of a policy's path (forward, nu = 1) to the target path."""
     rollout = dmp.rollout(TIME_STEP, 1.0, duration=1.2 * dmp.tau)
-    distance, nearest = _nearest(rollout.p, target.p)
-    angle = rotation_angle_between(rollout.q, target.q[nearest])
+    distance, index = nearest(rollout.p, target.p)
+    angle = rotation_angle_between(rollout.q, target.q[index])
     end_p, end_q = target.pose(1.0)
     return {
         "position_rms_m": float(np.sqrt(np.mean(distance**2))),
@@ -680,12 +680,6 @@ def policy_error(dmp: CartesianDmp, target: TargetPath) -> dict:
             rotation_angle_between(rollout.q[-1:], np.asarray(end_q)[None])[0]
         ),
     }
-
-
-def _nearest(points, reference):
-    from scipy.spatial import cKDTree
-
-    return cKDTree(reference).query(points)
 
 
 @dataclass
@@ -802,7 +796,7 @@ def run_point_refinement(
 
     final = refined
     if velocity_pass_started is not None:
-        final, velocity_metrics = _speed_profile_from_logs(
+        final, velocity_metrics = speed_profile_from_logs(
             refined, logs, velocity_pass_started, scenario
         )
         metrics["velocity_pass"] = velocity_metrics
@@ -863,7 +857,33 @@ def batch_baseline(
     )[-1]
 
 
-def _speed_profile_from_logs(refined, logs, started, scenario):
+BATCH_REPLAYS = (
+    ("clock phase", 0.0, "clock"),
+    ("clock phase, +/-100 ms jitter", 0.1, "clock"),
+    ("phase projected from the pose", 0.0, "projection"),
+)
+"""How the batch baseline is replayed (label, phase jitter [s], phase source
+of :func:`~kinrefine.systems.batch_regression.batch_refinement`): with the
+CDMP's own phase (an implementation inside the controller), with the
+timing errors of a learning process outside it, and with the phase
+recovered from the guided pose (what the paper says ref [16] must do)."""
+
+
+def point_batch_baselines(result) -> dict:
+    """The batch baseline replayed each way of :data:`BATCH_REPLAYS` on a
+    point session: {label: refined policy}; each one's error to the target
+    goes into ``result.metrics["batch_baseline"][label]``."""
+    batch = {}
+    result.metrics["batch_baseline"] = {}
+    for label, jitter, source in BATCH_REPLAYS:
+        batch[label] = batch_baseline(result, jitter, source)
+        result.metrics["batch_baseline"][label] = policy_error(
+            batch[label], result.target
+        )
+    return batch
+
+
+def speed_profile_from_logs(refined, logs, started, scenario):
     """Eq (11) from the velocity pass: regress w_nu, replay, compare."""
     times = logs["nu"].sample_times()
     window = times >= started
@@ -919,7 +939,9 @@ __all__ = [
     "PointScenario",
     "expected_leg_durations",
     "make_point_diagram",
+    "point_batch_baselines",
     "run_point_refinement",
+    "speed_profile_from_logs",
     "target_path_for",
     "write_metrics",
 ]

@@ -1,7 +1,7 @@
-"""The comments of the generated shipped scenario files.
+"""The comments of the generated shipped scenario files, and their writer.
 
 ``models/scenarios/dual_lwr_poles.yaml`` and ``ur10_assembly.yaml`` are
-not written by hand: :func:`~kinrefine.diagrams.scenario_files.write_shipped_scenario`
+not written by hand: :func:`write_shipped_scenario`
 writes the scenario dataclass's defaults with the comments below, so that a
 change of the defaults is one command away from the shipped file::
 
@@ -15,7 +15,12 @@ does not have is an error.
 
 from __future__ import annotations
 
+import importlib.resources
 import sys
+from pathlib import Path
+
+from kinrefine.diagrams.scenario_files import format_scenario, scenario_schema
+from kinrefine.models.files import atomic_write_text
 
 GENERATED = ("ur10-assembly", "dual-lwr-poles")
 """The scenario kinds whose shipped file is generated."""
@@ -258,11 +263,23 @@ HEADERS = {
 """Scenario kind -> the comment lines at the top of its file."""
 
 
+def write_shipped_scenario(kind: str, folder=None) -> Path:
+    """Write the defaults of scenario ``kind`` as its shipped, commented file.
+
+    The comments and the header are this module's; ``folder`` defaults to the
+    installed ``models/scenarios/``.  For a kind whose defaults still move
+    (``ur10-assembly``): after a change of the dataclass, regenerate with
+    ``python -m kinrefine.diagrams.scenario_comments ur10-assembly``.
+    """
+    if folder is None:
+        folder = Path(str(importlib.resources.files("kinrefine.models"))) / "scenarios"
+    text = format_scenario(scenario_schema(kind)(), COMMENTS[kind], HEADERS[kind])
+    return atomic_write_text(Path(folder) / f"{file_stem(kind)}.yaml", text)
+
+
 def main(argv=None) -> int:
     """Regenerate the shipped files of the kinds given (default all of
     :data:`GENERATED`) in the installed ``models/scenarios/``."""
-    from kinrefine.diagrams.scenario_files import write_shipped_scenario
-
     kinds = list(sys.argv[1:] if argv is None else argv) or list(GENERATED)
     for kind in kinds:
         if kind not in GENERATED:

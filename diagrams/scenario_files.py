@@ -34,8 +34,9 @@ read as a YAML list of numbers and handed back to the dataclass as a tuple.
 A new kind of scenario is one more entry in :data:`SCENARIO_KINDS`; the
 validation helpers (:func:`check_number`, :func:`check_passes`, ...) give
 its dataclass messages that start with the field's name.
-:func:`write_shipped_scenario` writes a kind's defaults as a commented
-file (how ``models/scenarios/ur10_assembly.yaml`` is made).
+:func:`~kinrefine.diagrams.scenario_comments.write_shipped_scenario`
+writes a kind's defaults as a commented file (how
+``models/scenarios/ur10_assembly.yaml`` is made).
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 
-from kinrefine.systems.files import atomic_write_text
+from kinrefine.models.files import atomic_write_text
 
 SCENARIO_KINDS = {
     "point": "kinrefine.diagrams.point_refinement:PointScenario",
@@ -221,23 +222,6 @@ def format_scenario(scenario, comments=None, header: str = "") -> str:
     if unused:
         raise ValueError(f"comments for keys {kind} has not: {sorted(unused)}")
     return "\n".join(lines) + "\n"
-
-
-def write_shipped_scenario(kind: str, folder=None) -> Path:
-    """Write the defaults of scenario ``kind`` as its shipped, commented file.
-
-    The comments and the header come from
-    :mod:`kinrefine.diagrams.scenario_comments`; ``folder`` defaults to the
-    installed ``models/scenarios/``.  For a kind whose defaults still move
-    (``ur10-assembly``): after a change of the dataclass, regenerate with
-    ``python -m kinrefine.diagrams.scenario_comments ur10-assembly``.
-    """
-    from kinrefine.diagrams.scenario_comments import COMMENTS, HEADERS, file_stem
-
-    if folder is None:
-        folder = Path(str(importlib.resources.files("kinrefine.models"))) / "scenarios"
-    text = format_scenario(scenario_schema(kind)(), COMMENTS[kind], HEADERS[kind])
-    return atomic_write_text(Path(folder) / f"{file_stem(kind)}.yaml", text)
 
 
 _COMMENT_COLUMN = 33
@@ -655,5 +639,4 @@ __all__ = [
     "scenario_kind",
     "scenario_schema",
     "shipped_scenarios",
-    "write_shipped_scenario",
 ]

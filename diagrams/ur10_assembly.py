@@ -431,6 +431,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes, run_pass_plan
+from kinrefine.diagrams.path_plots import (
+    draw_bore_section,
+    draw_policy_paths,
+    pass_policies,
+)
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
 from kinrefine.diagrams.scenario_files import (
     check_integer,
@@ -1144,7 +1149,9 @@ def solve_start_configuration(station: Ur10Station, plant_context) -> np.ndarray
     )
 
 
-def _start(station: Ur10Station) -> StationRun:
+def start_run(station: Ur10Station) -> StationRun:
+    """The station in a fresh Simulator at the start configuration, ready
+    for a session or a replay."""
     return start_station(station, solve_start_configuration)
 
 
@@ -1251,7 +1258,7 @@ def run_ur10_assembly(
     scenario = Ur10AssemblyScenario() if scenario is None else scenario
     dmp = fit_policy(scenario)
     station = make_ur10_station(dmp, scenario)
-    run = _start(station)
+    run = start_run(station)
     wall_start = time.perf_counter()
     attempt = _run_autonomously(run, max_time=1.5 * dmp.tau)
     snapshots = [
@@ -1452,7 +1459,7 @@ def replay_policy(
     """
     quiet = dataclasses.replace(scenario, passes=[])
     station = make_ur10_station(policy, quiet, target_for=target_for)
-    run = _start(station)
+    run = start_run(station)
     outcome = _run_autonomously(run, max_time=2.0 * policy.tau)
     logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
     times = logs["contact"].sample_times()
@@ -1500,14 +1507,11 @@ def plot_paths(result: Ur10AssemblyResult, path_without_suffix) -> list[Path]:
     and the band the part's axis fits in (the bore's clearance about its
     axis, from the entry to the bottom): the bore's walls themselves are
     20 mm off, outside the view."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.refinement_plots import (
-        draw_bore_section,
-        draw_policy_paths,
-        pass_policies,
-    )
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 
     centre = result.X_WH.translation()
     policies = pass_policies(result.initial_policy, result.snapshots)
@@ -1539,9 +1543,11 @@ def plot_paths(result: Ur10AssemblyResult, path_without_suffix) -> list[Path]:
 
 def plot_forces(result: Ur10AssemblyResult, path_without_suffix) -> list[Path]:
     """Contact force and progress over the session and the replay."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 
     limit = result.metrics["scenario"]["force_limit_N"]
     with paper_style():

@@ -1,4 +1,9 @@
-"""Robot, tool and demonstration models.
+"""Robot, tool and demonstration models, and what every layer above uses.
+
+The lowest layer: it imports nothing else of kinrefine.
+:mod:`~kinrefine.models.quaternions` (unit-quaternion algebra, eqs (6)-(7)),
+:mod:`~kinrefine.models.validation` (argument checks that name the argument)
+and :mod:`~kinrefine.models.files` (atomic file writing) serve every layer.
 
 Arms: :func:`~kinrefine.models.panda.add_panda`,
 :func:`~kinrefine.models.ur10.add_ur10`, :func:`~kinrefine.models.lwr4.add_lwr4`

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kinrefine.systems.files import atomic_write_text
-from kinrefine.systems.quaternions import quat_exp, quat_multiply
+from kinrefine.models.files import atomic_write_text
+from kinrefine.models.quaternions import quat_exp, quat_multiply
 
 CSV_HEADER = ("t", "x", "y", "z", "qw", "qx", "qy", "qz")
 

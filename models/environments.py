@@ -100,7 +100,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import ContactModel, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex, RigidBody, SpatialInertia
 
-from kinrefine.systems.validation import finite, positive_finite
+from kinrefine.models.validation import finite, positive_finite
 
 DEFAULT_STIFFNESS = 1e5  # N/m, see the module docstring
 DEFAULT_DISSIPATION = 5.0  # s/m

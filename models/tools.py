@@ -40,7 +40,7 @@ from pydrake.multibody.tree import (
 )
 
 from kinrefine.models.robot_model import RobotModel
-from kinrefine.systems.validation import finite, positive_finite
+from kinrefine.models.validation import finite, positive_finite
 
 ALUMINIUM_DENSITY = 2700.0  # kg/m^3
 STEEL_DENSITY = 7850.0  # kg/m^3

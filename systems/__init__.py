@@ -1,6 +1,7 @@
-"""kinrefine's Drake systems and the pure functions they are built on.
+"""kinrefine's Drake systems and the pure functions they are built on
+(the quaternion algebra they share, eqs (6)-(7), is
+:mod:`kinrefine.models.quaternions`).
 
-* :mod:`~kinrefine.systems.quaternions`: unit-quaternion algebra, eqs (6)-(7).
 * :mod:`~kinrefine.systems.kernels`: phase kernels, eqs (10)-(11).
 * :mod:`~kinrefine.systems.cdmp`: the bidirectional CDMP model, Section II.
 * :mod:`~kinrefine.systems.cdmp_system`: the CDMP as a Drake LeafSystem.

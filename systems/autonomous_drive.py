@@ -44,9 +44,9 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from kinrefine.models.validation import finite, positive_finite
 from kinrefine.systems.phase_controller import PhaseControllerParams
 from kinrefine.systems.station_backend import kernels, resolve_backend
-from kinrefine.systems.validation import finite, positive_finite
 
 station_kernels = kernels()
 

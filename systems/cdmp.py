@@ -58,8 +58,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from kinrefine.systems.kernels import PhaseKernels
-from kinrefine.systems.quaternions import (
+from kinrefine.models.quaternions import (
     make_sign_continuous,
     quat_conjugate_array,
     quat_exp,
@@ -71,12 +70,13 @@ from kinrefine.systems.quaternions import (
     quat_multiply_array,
     rotation_angle_between,
 )
-from kinrefine.systems.validation import (
+from kinrefine.models.validation import (
     as_array,
     check_strictly_increasing,
     finite,
     positive_finite,
 )
+from kinrefine.systems.kernels import PhaseKernels
 
 UNIT_QUATERNION_TOLERANCE = 1e-2
 """Largest | |q| - 1 | accepted in a demonstration before it is rejected."""

@@ -53,7 +53,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import LeafSystem
 
-from kinrefine.systems.validation import finite, positive_finite
+from kinrefine.models.validation import finite, positive_finite
 
 
 def contact_force_on_body(contact_results: ContactResults, body_index) -> np.ndarray:

@@ -61,14 +61,15 @@ from itertools import chain
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from kinrefine.models.quaternions import quat_log_relative
+from kinrefine.models.validation import float_list
 from kinrefine.systems.cdmp import UNIT_QUATERNION_TOLERANCE
-from kinrefine.systems.quaternions import quat_log_relative
 
 _SMALL_ANGLE = 1e-12
 """Below this |u| the relative rotation is zero to double precision."""
 
-_MIN_NORM_SQ = (1.0 - UNIT_QUATERNION_TOLERANCE) ** 2
-_MAX_NORM_SQ = (1.0 + UNIT_QUATERNION_TOLERANCE) ** 2
+MIN_NORM_SQ = (1.0 - UNIT_QUATERNION_TOLERANCE) ** 2
+MAX_NORM_SQ = (1.0 + UNIT_QUATERNION_TOLERANCE) ** 2
 
 VARIANTS = ("d", "d_prime", "d_double_prime", "d_normal")
 """The ``variant`` names of :class:`Displacement`: eqs (21), (22), (24)."""
@@ -79,7 +80,7 @@ def _is_unit_quaternion(q) -> bool:
     """Of norm 1 within UNIT_QUATERNION_TOLERANCE (a finite q is assumed)."""
     w, x, y, z = q
     norm_sq = w * w + x * x + y * y + z * z
-    return _MIN_NORM_SQ <= norm_sq <= _MAX_NORM_SQ
+    return MIN_NORM_SQ <= norm_sq <= MAX_NORM_SQ
 
 
 def _rotate(q, v):
@@ -104,12 +105,12 @@ def _rotate(q, v):
     )
 
 
-def _wrench_in_world(F_T, q_WT):
+def wrench_in_world_floats(F_T, q_WT):
     """Eqs (19)-(20): [M_W; f_W] = R_WT [M_T; f_T] as 6 floats."""
     return (*_rotate(q_WT, F_T[0:3]), *_rotate(q_WT, F_T[3:6]))
 
 
-def _pose_displacement(p, q, p_d, q_d):
+def pose_displacement_floats(p, q, p_d, q_d):
     """Eq (21): [p - p_d; log(q * conj(q_d))] as 6 floats."""
     return (
         p[0] - p_d[0],
@@ -143,16 +144,6 @@ def _normal_position_displacement(d, t_p):
 
 
 # ------------------------------------------------------- public functions
-def _floats(name, value, size):
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an array of {size} numbers") from None
-    if array.shape != (size,):
-        raise ValueError(f"{name} must have shape ({size},), got {array.shape}")
-    return array.tolist()
-
-
 def wrench_in_world(F_T, quaternion_WT) -> np.ndarray:
     """Eqs (19)-(20): the tool wrench expressed in the world, F_W = R_WT F_T.
 
@@ -166,8 +157,8 @@ def wrench_in_world(F_T, quaternion_WT) -> np.ndarray:
         origin).
     """
     return np.array(
-        _wrench_in_world(
-            _floats("F_T", F_T, 6), _floats("quaternion_WT", quaternion_WT, 4)
+        wrench_in_world_floats(
+            float_list("F_T", F_T, 6), float_list("quaternion_WT", quaternion_WT, 4)
         )
     )
 
@@ -185,11 +176,11 @@ def pose_displacement(p_WT, quaternion_WT, p_WD, quaternion_WD) -> np.ndarray:
         way (q_d and -q_d give the same d).
     """
     return np.array(
-        _pose_displacement(
-            _floats("p_WT", p_WT, 3),
-            _floats("quaternion_WT", quaternion_WT, 4),
-            _floats("p_WD", p_WD, 3),
-            _floats("quaternion_WD", quaternion_WD, 4),
+        pose_displacement_floats(
+            float_list("p_WT", p_WT, 3),
+            float_list("quaternion_WT", quaternion_WT, 4),
+            float_list("p_WD", p_WD, 3),
+            float_list("quaternion_WD", quaternion_WD, 4),
         )
     )
 
@@ -209,7 +200,9 @@ def wrench_displacement(F_W, t_p, t_r) -> np.ndarray:
     """
     return np.array(
         _wrench_displacement(
-            _floats("F_W", F_W, 6), _floats("t_p", t_p, 3), _floats("t_r", t_r, 3)
+            float_list("F_W", F_W, 6),
+            float_list("t_p", t_p, 3),
+            float_list("t_r", t_r, 3),
         )
     )
 
@@ -228,7 +221,7 @@ def normal_plane_displacement(d, t_p, t_r) -> np.ndarray:
     """
     return np.array(
         _normal_plane_displacement(
-            _floats("d", d, 6), _floats("t_p", t_p, 3), _floats("t_r", t_r, 3)
+            float_list("d", d, 6), float_list("t_p", t_p, 3), float_list("t_r", t_r, 3)
         )
     )
 
@@ -263,22 +256,24 @@ ZERO_DISPLACEMENT = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 def _variant_d(u):
     p, q, p_d, q_d = u
-    return _pose_displacement(p, q, p_d, q_d)
+    return pose_displacement_floats(p, q, p_d, q_d)
 
 
 def _variant_d_prime(u):
     F_T, q, t_p, t_r = u
-    return _wrench_displacement(_wrench_in_world(F_T, q), t_p, t_r)
+    return _wrench_displacement(wrench_in_world_floats(F_T, q), t_p, t_r)
 
 
 def _variant_d_double_prime(u):
     p, q, p_d, q_d, t_p, t_r = u
-    return _normal_plane_displacement(_pose_displacement(p, q, p_d, q_d), t_p, t_r)
+    return _normal_plane_displacement(
+        pose_displacement_floats(p, q, p_d, q_d), t_p, t_r
+    )
 
 
 def _variant_d_normal(u):
     p, q, p_d, q_d, t_p = u
-    return _normal_position_displacement(_pose_displacement(p, q, p_d, q_d), t_p)
+    return _normal_position_displacement(pose_displacement_floats(p, q, p_d, q_d), t_p)
 
 
 VARIANT_CALCS = {

@@ -69,7 +69,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from kinrefine.systems.validation import as_array, positive_finite
+from kinrefine.models.validation import as_array, positive_finite
+from kinrefine.systems.fs_impedance import task_inertia_and_critical_damping
 
 # ----------------------------------------------------------- quaternion jets
 # A jet is (value, first derivative, second derivative) of a 4-vector
@@ -566,8 +567,6 @@ def critical_relative_damping(Lambda_1, Lambda_2, K) -> np.ndarray:
     Lambda_2^-1, the FsImpedanceController's rule
     (:func:`~kinrefine.systems.fs_impedance.task_inertia_and_critical_damping`).
     """
-    from kinrefine.systems.fs_impedance import task_inertia_and_critical_damping
-
     inverse = np.linalg.inv(Lambda_1) + np.linalg.inv(Lambda_2)
     return task_inertia_and_critical_damping(inverse, np.asarray(K, dtype=float))[1]
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from kinrefine.systems.quaternions import quat_log_relative
+from kinrefine.models.quaternions import quat_log_relative
 
 
 @dataclass(frozen=True)

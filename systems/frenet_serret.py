@@ -89,13 +89,13 @@ WORLD_FRAME_COLUMNS = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 # Below this squared length a transported normal is too short to normalise
 # well (n_prev within 45 deg of the new tangent); b_prev is used instead.
-_SHORT_TRANSPORT_SQ = 0.5
+SHORT_TRANSPORT_SQ = 0.5
 
 # Tolerance of the orthonormality check on a user-supplied initial frame.
 _ORTHONORMAL_TOLERANCE = 1e-6
 
 
-def _frame_columns(v, a, direction, previous, min_speed, min_normal_acceleration):
+def frame_columns(v, a, direction, previous, min_speed, min_normal_acceleration):
     """Eq (32) with the rules of the module docstring, on plain floats.
 
     Args:
@@ -149,7 +149,7 @@ def _frame_columns(v, a, direction, previous, min_speed, min_normal_acceleration
         use_binormal = False
     else:
         px, py, pz, length_sq = _project(previous[3:6], t)
-        use_binormal = length_sq < _SHORT_TRANSPORT_SQ
+        use_binormal = length_sq < SHORT_TRANSPORT_SQ
         if use_binormal:
             px, py, pz, _ = _project(previous[6:9], t)
     inv = 1.0 / math.sqrt(px * px + py * py + pz * pz)
@@ -176,7 +176,7 @@ def _project(e, t):
     return px, py, pz, px * px + py * py + pz * pz
 
 
-def _orientation_tangent(w, direction, min_angular_speed):
+def orientation_tangent_floats(w, direction, min_angular_speed):
     """Eq (17) on plain floats: 3 floats, zero when undefined or non-finite."""
     wx, wy, wz = w
     if not (math.isfinite(wx + wy + wz) and math.isfinite(direction)):
@@ -219,7 +219,7 @@ def frenet_serret_frame(
         if R_WF_previous is None
         else _floats("R_WF_previous", R_WF_previous, (3, 3))
     )
-    columns, _ = _frame_columns(
+    columns, _ = frame_columns(
         _floats("v_WD", v_WD, (3,)),
         _floats("a_WD", a_WD, (3,)),
         float(direction),
@@ -244,7 +244,7 @@ def orientation_tangent(
         (3,) unit vector along the path's forward rotation, or zeros.
     """
     return np.array(
-        _orientation_tangent(
+        orientation_tangent_floats(
             _floats("w_WD", w_WD, (3,)), float(direction), min_angular_speed
         )
     )
@@ -273,7 +273,7 @@ def frame_at_path_start(
     x = dmp.initial_state(sign)
     for _ in range(math.ceil(dmp.tau / time_step)):
         V, A = dmp.nominal_rates(x)
-        columns, defined = _frame_columns(
+        columns, defined = frame_columns(
             V[3:].tolist(),
             A[3:].tolist(),
             float(sign),
@@ -313,7 +313,7 @@ def _non_negative(name, value) -> float:
     return float(value)
 
 
-def _validated_frame(R) -> tuple:
+def validated_frame(R) -> tuple:
     try:
         R = np.array(R, dtype=float)
     except (TypeError, ValueError):
@@ -404,7 +404,7 @@ class FrenetSerretFrame(LeafSystem):
         if initial_frame is None:
             initial_state = (*WORLD_FRAME_COLUMNS, 0.0)
         else:
-            initial_state = (*_validated_frame(initial_frame), 1.0)
+            initial_state = (*validated_frame(initial_frame), 1.0)
 
         self._V_port = self.DeclareVectorInputPort("V_WD_nominal", 6)
         self._A_port = self.DeclareVectorInputPort("A_WD_nominal", 6)
@@ -448,7 +448,7 @@ class FrenetSerretFrame(LeafSystem):
         V = self._V_port.Eval(context).tolist()
         A = self._A_port.Eval(context).tolist()
         direction = self._direction_port.Eval(context)[0]
-        return _frame_columns(
+        return frame_columns(
             V[3:],
             A[3:],
             float(direction),
@@ -468,7 +468,7 @@ class FrenetSerretFrame(LeafSystem):
         V = self._V_port.Eval(context).tolist()
         direction = float(self._direction_port.Eval(context)[0])
         output.SetFromVector(
-            _orientation_tangent(V[0:3], direction, self._min_angular_speed)
+            orientation_tangent_floats(V[0:3], direction, self._min_angular_speed)
         )
 
     def _update(self, context, discrete_state):

@@ -108,9 +108,9 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 from scipy.linalg.lapack import dposv, dsyev
 
+from kinrefine.models.validation import positive_finite
 from kinrefine.systems.free_body_impedance import ImpedanceGains
 from kinrefine.systems.station_backend import kernels, resolve_backend
-from kinrefine.systems.validation import positive_finite
 
 station_kernels = kernels()
 

@@ -32,8 +32,8 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from kinrefine.models.validation import as_array, finite, positive_finite
 from kinrefine.systems.station_backend import kernels, resolve_backend
-from kinrefine.systems.validation import as_array, finite, positive_finite
 
 station_kernels = kernels()
 

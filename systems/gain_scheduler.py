@@ -65,9 +65,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from kinrefine.models.validation import finite, positive_finite
 from kinrefine.systems.cdmp import DmpGains
 from kinrefine.systems.kernels import PhaseKernels
-from kinrefine.systems.validation import finite, positive_finite
 
 
 def _rls_gain_at_reset(num_kernels: int = 30, alpha_s: float = 2.0) -> float:

@@ -119,14 +119,14 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from kinrefine.systems.cdmp import CdmpRollout, unit_quaternions
-from kinrefine.systems.quaternions import (
+from kinrefine.models.quaternions import (
     quat_exp,
     quat_log_relative,
     quat_multiply,
 )
+from kinrefine.models.validation import as_array, check_strictly_increasing, finite
+from kinrefine.systems.cdmp import CdmpRollout, unit_quaternions
 from kinrefine.systems.station_backend import kernels, resolve_backend
-from kinrefine.systems.validation import as_array, check_strictly_increasing, finite
 
 station_kernels = kernels()
 

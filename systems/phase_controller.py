@@ -48,11 +48,11 @@ from pydrake.systems.framework import LeafSystem
 
 # The float kernels behind the displacements' numpy functions: the phase
 # controller and the learner's displacement compute the same numbers.
+from kinrefine.models.validation import float_list
 from kinrefine.systems.displacements import (
-    _floats,
-    _pose_displacement,
-    _wrench_in_world,
     checked_inputs,
+    pose_displacement_floats,
+    wrench_in_world_floats,
 )
 
 MODES = ("wrench", "displacement")
@@ -195,9 +195,9 @@ def speed_scaling_from_wrench(
         The speed scaling nu: > 0 forward along the path, < 0 backward.
     """
     return _speed_from_wrench(
-        _floats("F_W", F_W, 6),
-        _floats("t_p", t_p, 3),
-        _floats("t_r", t_r, 3),
+        float_list("F_W", F_W, 6),
+        float_list("t_p", t_p, 3),
+        float_list("t_r", t_r, 3),
         PhaseControllerParams() if params is None else params,
     )
 
@@ -219,9 +219,9 @@ def speed_scaling_from_displacement(
         The speed scaling nu.
     """
     return _speed_from_displacement(
-        _floats("d", d, 6),
-        _floats("t_p", t_p, 3),
-        _floats("t_r", t_r, 3),
+        float_list("d", d, 6),
+        float_list("t_p", t_p, 3),
+        float_list("t_r", t_r, 3),
         PhaseControllerParams() if params is None else params,
     )
 
@@ -241,10 +241,10 @@ def commanded_speed(mode, values, params, direction=None) -> float:
         return 0.0
     if mode == "wrench":
         F_T, q_WT, t_p, t_r = values
-        nu = _speed_from_wrench(_wrench_in_world(F_T, q_WT), t_p, t_r, params)
+        nu = _speed_from_wrench(wrench_in_world_floats(F_T, q_WT), t_p, t_r, params)
     else:
         p_WT, q_WT, p_WD, q_WD, t_p, t_r = values
-        d = _pose_displacement(p_WT, q_WT, p_WD, q_WD)
+        d = pose_displacement_floats(p_WT, q_WT, p_WD, q_WD)
         nu = _speed_from_displacement(d, t_p, t_r, params)
     if (
         nu != 0.0

@@ -22,7 +22,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from kinrefine.systems.validation import as_array
+from kinrefine.models.validation import as_array
 
 
 class PointWrenchApplier(LeafSystem):

@@ -37,8 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from kinrefine.models.files import atomic_write_text
 from kinrefine.systems.cdmp import CartesianDmp, DirectionalDmp, DmpGains
-from kinrefine.systems.files import atomic_write_text
 from kinrefine.systems.kernels import PhaseKernels
 
 FORMAT_NAME = "kinrefine-policy"

@@ -64,9 +64,9 @@ from kinrefine.systems.frenet_serret import (
     DEFAULT_MIN_NORMAL_ACCELERATION,
     DEFAULT_MIN_SPEED,
     WORLD_FRAME_COLUMNS,
-    _frame_columns,
-    _orientation_tangent,
-    _validated_frame,
+    frame_columns,
+    orientation_tangent_floats,
+    validated_frame,
 )
 from kinrefine.systems.phase_controller import (
     MODE_INPUTS,
@@ -240,7 +240,7 @@ class RefinementStack(LearnerGain, LeafSystem):
         if initial_frame is None:
             frame = (*WORLD_FRAME_COLUMNS, 0.0)
         else:
-            frame = (*_validated_frame(initial_frame), 1.0)
+            frame = (*validated_frame(initial_frame), 1.0)
         initial = np.concatenate(
             (
                 dmp.initial_state(),
@@ -344,7 +344,7 @@ class RefinementStack(LearnerGain, LeafSystem):
     def _frame_from(self, x, stored):
         """(columns, defined, V_nominal) from a CDMP state and stored frame."""
         V, A = self._dmp.nominal_rates(x)
-        columns, defined = _frame_columns(
+        columns, defined = frame_columns(
             V[3:].tolist(),
             A[3:].tolist(),
             float(x[IDX.direction]),
@@ -373,7 +373,7 @@ class RefinementStack(LearnerGain, LeafSystem):
             return
         V, _ = self._dmp.nominal_rates(state)
         output.SetFromVector(
-            _orientation_tangent(
+            orientation_tangent_floats(
                 V[0:3].tolist(), float(state[IDX.direction]), self._min_angular_speed
             )
         )
@@ -393,7 +393,7 @@ class RefinementStack(LearnerGain, LeafSystem):
             "quaternion_WD": x[IDX.q].tolist(),
             "t_p": list(columns[0:3]),
             "t_r": list(
-                _orientation_tangent(
+                orientation_tangent_floats(
                     V[0:3].tolist(), direction, self._min_angular_speed
                 )
             ),

@@ -46,11 +46,11 @@ import time
 import numpy as np
 from numba import njit
 
+from kinrefine.models.quaternions import SMALL_ANGLE
 from kinrefine.systems.cdmp import STATE_SIZE, CartesianDmp
-from kinrefine.systems.displacements import _MAX_NORM_SQ, _MIN_NORM_SQ
-from kinrefine.systems.frenet_serret import _SHORT_TRANSPORT_SQ
+from kinrefine.systems.displacements import MAX_NORM_SQ, MIN_NORM_SQ
+from kinrefine.systems.frenet_serret import SHORT_TRANSPORT_SQ
 from kinrefine.systems.phase_controller import PhaseControllerParams
-from kinrefine.systems.quaternions import _SMALL_ANGLE
 from kinrefine.systems.rls_learner import RlsParams
 
 MODE_CODES = {"wrench": 0, "displacement": 1}
@@ -258,7 +258,7 @@ def pairwise_sum(a, start, n, stride):
 # ------------------------------------------------------------ quaternions
 @njit(cache=True)
 def quat_log_relative(aw, ax, ay, az, bw, bx, by, bz):
-    """:func:`~kinrefine.systems.quaternions.quat_log_relative`: log(a conj(b))."""
+    """:func:`~kinrefine.models.quaternions.quat_log_relative`: log(a conj(b))."""
     rw = aw * bw + ax * bx + ay * by + az * bz
     rx = -aw * bx + ax * bw - ay * bz + az * by
     ry = -aw * by + ax * bz + ay * bw - az * bx
@@ -266,7 +266,7 @@ def quat_log_relative(aw, ax, ay, az, bw, bx, by, bz):
     if rw < 0.0:
         rw, rx, ry, rz = -rw, -rx, -ry, -rz
     norm_r = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if norm_r < _SMALL_ANGLE:
+    if norm_r < SMALL_ANGLE:
         return rx, ry, rz
     scale = math.atan2(norm_r, rw) / norm_r
     return scale * rx, scale * ry, scale * rz
@@ -553,7 +553,7 @@ def _project(ex, ey, ez, tx, ty, tz):
 def frame_columns(
     v, a, direction, previous, has_previous, min_speed, min_normal_acceleration, out
 ):
-    """:func:`~kinrefine.systems.frenet_serret._frame_columns` into ``out`` (9).
+    """:func:`~kinrefine.systems.frenet_serret.frame_columns` into ``out`` (9).
 
     ``v``, ``a``: 3 floats each; ``previous`` (9,) is read only if
     ``has_previous``.  Returns whether the columns are a frame of the path.
@@ -608,7 +608,7 @@ def frame_columns(
             px, py, pz, length_sq = _project(
                 previous[3], previous[4], previous[5], tx, ty, tz
             )
-            use_binormal = length_sq < _SHORT_TRANSPORT_SQ
+            use_binormal = length_sq < SHORT_TRANSPORT_SQ
             if use_binormal:
                 px, py, pz, _ = _project(
                     previous[6], previous[7], previous[8], tx, ty, tz
@@ -633,7 +633,7 @@ def frame_columns(
 
 @njit(cache=True)
 def orientation_tangent(w, direction, min_angular_speed):
-    """:func:`~kinrefine.systems.frenet_serret._orientation_tangent`, eq (17)."""
+    """:func:`~kinrefine.systems.frenet_serret.orientation_tangent_floats`, eq (17)."""
     wx, wy, wz = w
     if not (math.isfinite(wx + wy + wz) and math.isfinite(direction)):
         return 0.0, 0.0, 0.0
@@ -697,7 +697,7 @@ def is_unit_quaternion(q, start):
     """:func:`~kinrefine.systems.displacements._is_unit_quaternion` of q[start:]."""
     w, x, y, z = q[start], q[start + 1], q[start + 2], q[start + 3]
     norm_sq = w * w + x * x + y * y + z * z
-    return _MIN_NORM_SQ <= norm_sq <= _MAX_NORM_SQ
+    return MIN_NORM_SQ <= norm_sq <= MAX_NORM_SQ
 
 
 @njit(cache=True)
@@ -710,7 +710,7 @@ def all_finite(a, start, stop):
 
 @njit(cache=True)
 def pose_displacement(p_WT, q_WT, x, out):
-    """Eq (21), :func:`~kinrefine.systems.displacements._pose_displacement`.
+    """Eq (21), :func:`~kinrefine.systems.displacements.pose_displacement_floats`.
 
     The measured pose against the desired pose of the CDMP state ``x``.
     """

@@ -22,6 +22,8 @@ _override: list = []
 
 def kernels():
     """:mod:`kinrefine.systems.station_kernels`, or None without numba."""
+    # Lazy on purpose: importing the kernels loads numba and compiles them
+    # (or reads its cache), seconds that a Python-backend run never needs.
     try:
         from kinrefine.systems import station_kernels
     except ImportError:  # numba is not installed: the Python backend only.

@@ -92,8 +92,8 @@ from pydrake.systems.primitives import MatrixGain, Saturation
 from kinrefine.models.robot_model import RobotModel
 from kinrefine.models.tools import Tool, add_tool
 from kinrefine.models.ur10 import add_ur10
+from kinrefine.models.validation import as_array, positive_finite
 from kinrefine.systems.ft_sensor import FtSensorOptions, WristForceTorqueSensor
-from kinrefine.systems.validation import as_array, positive_finite
 
 BANDWIDTH_PER_NATURAL_FREQUENCY = math.sqrt(math.sqrt(2.0) - 1.0)
 """-3 dB frequency of wn^2 / (s + wn)^2 over wn (0.6436)."""

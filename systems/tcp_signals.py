@@ -33,7 +33,7 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
-from kinrefine.systems.validation import as_array
+from kinrefine.models.validation import as_array
 
 
 def wrench_at_point(F_A, X_AB: RigidTransform) -> np.ndarray:

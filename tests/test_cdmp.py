@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from kinrefine.analysis.metrics import path_deviation, reproduction_error
+from kinrefine.diagrams.metrics import path_deviation, reproduction_error
+from kinrefine.models.quaternions import rotation_angle_between
 from kinrefine.systems.cdmp import IDX, CartesianDmp
-from kinrefine.systems.quaternions import rotation_angle_between
 from kinrefine.systems.schedules import PiecewiseConstantNu
 
 DT = 1e-3

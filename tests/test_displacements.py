@@ -11,6 +11,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
+from kinrefine.models.quaternions import quat_exp, quat_multiply
 from kinrefine.systems.cdmp_system import BidirectionalCdmp
 from kinrefine.systems.displacements import (
     Displacement,
@@ -20,7 +21,6 @@ from kinrefine.systems.displacements import (
     wrench_in_world,
 )
 from kinrefine.systems.frenet_serret import FrenetSerretFrame, frame_at_path_start
-from kinrefine.systems.quaternions import quat_exp, quat_multiply
 
 DT = 1e-3
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from kinrefine.diagrams.dual_lwr import DualLwrScenario, Push, simulate_dual_lwr
+from kinrefine.models.quaternions import quat_exp, quat_multiply
 from kinrefine.systems.dual_arm import (
     PoseMotion,
     absolute_relative_motion,
@@ -12,7 +13,6 @@ from kinrefine.systems.dual_arm import (
     arm_poses,
     relative_wrench_pair,
 )
-from kinrefine.systems.quaternions import quat_exp, quat_multiply
 
 
 def _random_quaternion(rng):

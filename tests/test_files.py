@@ -5,7 +5,7 @@ import stat
 
 import pytest
 
-from kinrefine.systems.files import atomic_write_bytes, atomic_write_text
+from kinrefine.models.files import atomic_write_bytes, atomic_write_text
 
 
 def _mode(path):

@@ -17,6 +17,7 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from kinrefine.models.demonstrations import peg_in_hole_approach
+from kinrefine.models.quaternions import quat_exp, rotation_angle_between
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.human_operator import (
     OPERATOR_IDX,
@@ -28,7 +29,6 @@ from kinrefine.systems.human_operator import (
     hand_wrench,
     validate_plan,
 )
-from kinrefine.systems.quaternions import quat_exp, rotation_angle_between
 
 DT = 1e-3
 QUIET = {"force_noise_std": 0.0, "torque_noise_std": 0.0}

@@ -17,7 +17,6 @@ import pytest
 from kinrefine.diagrams.panda_grinding import (
     DRUM_FACE_OFFSET,
     PandaGrindingScenario,
-    _start,
     fit_policy,
     grinding_demonstration,
     intended_path,
@@ -26,6 +25,7 @@ from kinrefine.diagrams.panda_grinding import (
     run_panda_grinding,
     smoothed_force,
     solve_start_configuration,
+    start_run,
 )
 from kinrefine.diagrams.station_run import start_station
 from kinrefine.systems.contact_pressing import pressing_offset
@@ -87,7 +87,7 @@ def _contact_force_over_the_first(seconds, start):
 
 def test_a_run_starts_at_rest_on_the_shoe():
     settled = _contact_force_over_the_first(
-        0.1, lambda station: _start(station, operator_holds=False)
+        0.1, lambda station: start_run(station, operator_holds=False)
     )
     # At rest from the first tick: the force holds its level (10.4 N, the
     # unrefined policy on the larger shoe) within 2 % over the first 100

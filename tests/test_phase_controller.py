@@ -8,6 +8,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
+from kinrefine.models.quaternions import quat_exp, quat_multiply
 from kinrefine.systems.cdmp_system import BidirectionalCdmp
 from kinrefine.systems.displacements import pose_displacement, wrench_in_world
 from kinrefine.systems.frenet_serret import FrenetSerretFrame, frame_at_path_start
@@ -18,7 +19,6 @@ from kinrefine.systems.phase_controller import (
     speed_scaling_from_displacement,
     speed_scaling_from_wrench,
 )
-from kinrefine.systems.quaternions import quat_exp, quat_multiply
 
 DT = 1e-3
 

@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from kinrefine.systems.quaternions import (
+from kinrefine.models.quaternions import (
     make_sign_continuous,
     quat_conjugate,
     quat_exp,

@@ -17,9 +17,9 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from kinrefine.analysis.metrics import forward_reverse_consistency
+from kinrefine.diagrams.metrics import forward_reverse_consistency
+from kinrefine.models.quaternions import quat_exp, quat_log, quat_multiply
 from kinrefine.systems.cdmp_system import BidirectionalCdmp
-from kinrefine.systems.quaternions import quat_exp, quat_log, quat_multiply
 from kinrefine.systems.rls_learner import (
     RlsCore,
     RlsLearner,

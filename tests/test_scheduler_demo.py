@@ -17,7 +17,7 @@ from kinrefine.analysis.scheduler_demo import (
 )
 from kinrefine.analysis.stability_cli import scheduler_summary
 from kinrefine.analysis.stability_multibody import MultibodyLoop
-from kinrefine.analysis.style import paper_style
+from kinrefine.diagrams.style import paper_style
 
 
 @pytest.fixture(scope="module")

@@ -12,12 +12,12 @@ import math
 import numpy as np
 import pytest
 
+from kinrefine.models.quaternions import quat_log_relative
 from kinrefine.systems import stack_kernel as sk
 from kinrefine.systems.cdmp import STATE_SIZE, StepWeights, _transformation_rates
 from kinrefine.systems.displacements import VARIANT_CALCS, checked_values
-from kinrefine.systems.frenet_serret import _frame_columns, _orientation_tangent
+from kinrefine.systems.frenet_serret import frame_columns, orientation_tangent_floats
 from kinrefine.systems.phase_controller import PhaseControllerParams, commanded_speed
-from kinrefine.systems.quaternions import quat_log_relative
 from kinrefine.systems.rls_learner import RlsCore, RlsParams, rls_step
 
 # Relative tolerance where the Python's psi comes from numpy's SIMD exp
@@ -83,7 +83,7 @@ def test_frame_columns_are_exact(rng):
         defined = sk.frame_columns(
             tuple(v), tuple(a), direction, previous, has_previous, 1e-2, 1e-2, out
         )
-        columns, expected_defined = _frame_columns(
+        columns, expected_defined = frame_columns(
             v.tolist(),
             a.tolist(),
             direction,
@@ -102,7 +102,7 @@ def test_orientation_tangent_is_exact(rng):
         w = rng.standard_normal(3) * 10.0 ** rng.uniform(-3, 0)
         direction = rng.choice((1.0, -1.0))
         assert sk.orientation_tangent(tuple(w), direction, 1e-2) == (
-            _orientation_tangent(w.tolist(), direction, 1e-2)
+            orientation_tangent_floats(w.tolist(), direction, 1e-2)
         )
 
 

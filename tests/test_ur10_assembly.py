@@ -22,7 +22,6 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from kinrefine.diagrams.ur10_assembly import (
     Ur10AssemblyScenario,
-    _start,
     contact_oscillation,
     fit_policy,
     housing_pose,
@@ -31,6 +30,7 @@ from kinrefine.diagrams.ur10_assembly import (
     part_obj,
     run_ur10_assembly,
     scheduled_gain,
+    start_run,
     write_outputs,
 )
 from kinrefine.systems.tcp_signals import wrench_at_point
@@ -130,7 +130,7 @@ def test_the_sensor_compensates_the_part_below_the_compliant_wrist():
     # Measured |f| < 0.04 N; the part's own weight, if the compensation
     # left it out, would read 2.0 N.
     dut = _station(dataclasses.replace(SHORT, passes=[]))
-    run = _start(dut)
+    run = start_run(dut)
     run.simulator.AdvanceTo(0.3)
     log = dut.loggers["F_T"].FindLog(run.root)
     t = log.sample_times()

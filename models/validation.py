@@ -28,6 +28,18 @@ def as_array(name, value, shape) -> np.ndarray:
     return array
 
 
+def float_list(name, value, size: int) -> list[float]:
+    """``value`` as a list of ``size`` floats, checked to be a vector of that
+    shape: the input of the plain-float kernels, which index, not broadcast."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of {size} numbers") from None
+    if array.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got {array.shape}")
+    return array.tolist()
+
+
 def finite(name, value) -> float:
     """``value`` as a finite float; booleans are not numbers here."""
     if isinstance(value, bool):

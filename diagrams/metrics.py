@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from kinrefine.models.quaternions import rotation_angle_between
 from kinrefine.systems.cdmp import CartesianDmp
-from kinrefine.systems.quaternions import rotation_angle_between
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,12 @@ class PathDeviation:
 
     position_max: float
     orientation_max: float
+
+
+def nearest(points, reference):
+    """For each of ``points`` (K, 3), the distance to the nearest of
+    ``reference`` (M, 3) and that point's index: two arrays (K,)."""
+    return cKDTree(reference).query(points)
 
 
 def path_deviation(p, q, p_ref, q_ref) -> PathDeviation:

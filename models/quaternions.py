@@ -22,7 +22,7 @@ import numpy as np
 
 # Below this |u| the rotation is treated as zero in log/exp; the first-order
 # Taylor terms are exact to double precision there.
-_SMALL_ANGLE = 1e-12
+SMALL_ANGLE = 1e-12
 
 
 def quat_multiply(a, b):
@@ -54,7 +54,7 @@ def quat_log(q):
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
     norm_u = math.sqrt(x * x + y * y + z * z)
-    if norm_u < _SMALL_ANGLE:
+    if norm_u < SMALL_ANGLE:
         return np.array((x, y, z))
     # atan2 is the well-conditioned form of arccos(w) for unit q.
     scale = math.atan2(norm_u, w) / norm_u
@@ -65,7 +65,7 @@ def quat_exp(r):
     """Eq (7): the unit quaternion exp(r) = (cos|r|, sin|r| r/|r|), |r| < 2 pi."""
     rx, ry, rz = r
     angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if angle < _SMALL_ANGLE:
+    if angle < SMALL_ANGLE:
         return np.array((1.0, rx, ry, rz))
     scale = math.sin(angle) / angle
     return np.array((math.cos(angle), scale * rx, scale * ry, scale * rz))
@@ -101,8 +101,8 @@ def quat_log_array(q):
     u = q[..., 1:]
     norm_u = np.linalg.norm(u, axis=-1, keepdims=True)
     angle = np.arctan2(norm_u, q[..., :1])
-    safe = np.where(norm_u < _SMALL_ANGLE, 1.0, norm_u)
-    scale = np.where(norm_u < _SMALL_ANGLE, 1.0, angle / safe)
+    safe = np.where(norm_u < SMALL_ANGLE, 1.0, norm_u)
+    scale = np.where(norm_u < SMALL_ANGLE, 1.0, angle / safe)
     return scale * u
 
 
@@ -110,8 +110,8 @@ def quat_exp_array(r):
     """Row-wise eq (7): (K, 3) -> (K, 4) unit quaternions."""
     r = np.asarray(r, dtype=float)
     angle = np.linalg.norm(r, axis=-1, keepdims=True)
-    safe = np.where(angle < _SMALL_ANGLE, 1.0, angle)
-    scale = np.where(angle < _SMALL_ANGLE, 1.0, np.sin(angle) / safe)
+    safe = np.where(angle < SMALL_ANGLE, 1.0, angle)
+    scale = np.where(angle < SMALL_ANGLE, 1.0, np.sin(angle) / safe)
     return np.concatenate((np.cos(angle), scale * r), axis=-1)
 
 
@@ -153,7 +153,7 @@ def quat_log_relative(a, b):
     if rw < 0.0:
         rw, rx, ry, rz = -rw, -rx, -ry, -rz
     norm_r = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if norm_r < _SMALL_ANGLE:
+    if norm_r < SMALL_ANGLE:
         return rx, ry, rz
     scale = math.atan2(norm_r, rw) / norm_r
     return scale * rx, scale * ry, scale * rz

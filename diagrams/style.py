@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")  # figures are files; never open a window
 import matplotlib.pyplot as plt
 
-from kinrefine.systems.files import atomic_write_bytes
+from kinrefine.models.files import atomic_write_bytes
 
 OKABE_ITO = (
     "#0072B2",  # blue
