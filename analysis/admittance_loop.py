@@ -16,51 +16,13 @@ and simulated.  The analytic model of the
 same loop and the stability analysis are in
 :mod:`kinrefine.analysis.stability`.
 
-Modelling decisions:
-
-* **Axis.** x is the tool position along the normal, positive *into* the
-  environment (penetration); the contact is a linear, bilateral spring k_env
-  with damping c_env at the surface x = 0, so F = -k_env x - c_env x' is the
-  force the environment applies on the tool along that axis, the normal
-  part of the measured wrench that eq (22) keeps (the normal is
-  perpendicular to the path's tangent).  A real contact is unilateral: where
-  the linear loop diverges the real one chatters or loses contact.
-* **Inner loop.** The stiff arm's joint PD with exact inverse dynamics
-  (:mod:`kinrefine.systems.stiff_arm`) makes every task coordinate obey
-  x'' = omega_n^2 (p_d - x) - 2 omega_n x' + F / m, m the operational-space
-  inertia along the normal.  In free space that is the critically damped
-  low-pass omega_n^2 / (s + omega_n)^2 from p_d to x; in contact it is the
-  robot stiffness k_robot = m omega_n^2 in series with the environment, so
-  ``k_robot`` and ``omega_n`` fix the model (m = k_robot / omega_n^2).
-  Integrated by RK4 with ``substeps`` sub-steps per tick, p_d held.
-* **CDMP.** Eqs (1)-(2) along the normal with the phase frozen (the loop is
-  fast compared with the motion along the path): p' = (|nu| / tau) z,
-  z' = (|nu| / tau) (alpha_z (beta_z (g - p) - z) + f) (the reverse CDMP
-  runs at |nu|, eq 15), advanced like
-  :meth:`kinrefine.systems.cdmp.CartesianDmp.step` by one RK4 step of scaled
-  time |nu| dt / tau with f held.
-* **Learner.** Eq (25) seen from the running phase s: the forcing there is
-  f = x(s) W, and one update changes it by x(s) dW = rho K_l d' with the RLS
-  gain rho = x^T P x / (lambda + x^T P x) (eq 26 folded in: P(s) x^T =
-  P(s_-1) x^T / (lambda + x P(s_-1) x^T)).  P is held at an operating value
-  (``rls_gain``), so the learner is the discrete integrator
-  f_{k+1} = f_k + rho K_l F_{k-d}.  The filtered regressor of
-  :mod:`kinrefine.systems.rls_learner` gives the same rho once phi(s) has
-  settled on x(s) (its steady state); it is driven by x(s), not by the
-  loop, so it adds no state to the loop.
-* **Sensor.** ``sensor_delay_steps`` ZeroOrderHolds (the sampled F/T
-  sensor of the stiff-arm stack, d = 1 by default): the learner sees the
-  force of d ticks before.
-* **Ordering.** Every system updates at the same periodic event and reads
-  the others' *states*: the learner's f_k drives the CDMP step k -> k + 1,
-  whose p_k drives the arm over the same step: the textbook chain of
-  one-tick delays of a discrete stack.  The diagram's periodic update is
-  therefore one map x_{k+1} = A x_k + b g.
-
 Each system keeps its own discrete state group, so Drake's ``Linearize``
-refuses the diagram (DRAKE_NOTES.md); :func:`discrete_update_jacobian`
+refuses the diagram (docs/method.md, "Drake facts the code relies on");
+:func:`discrete_update_jacobian`
 differentiates ``EvalUniquePeriodicDiscreteUpdate`` of the AutoDiffXd
 diagram instead.
+
+Modelling decisions: ``docs/experiments/stability.md``.
 """
 
 from __future__ import annotations

@@ -25,57 +25,7 @@ Measured in one run, on the same demonstration and kernel count:
   Cython step with RK4 for position), when the optional ``bench`` extra is
   installed; without it the report says so and gives ours alone.
 
-The learning stack (:func:`build_learning_stack`) is every system that runs
-at each tick while the operator refines the policy, with the robot and the
-operator replaced by constant sources (no plant, no logger)::
-
-    BidirectionalCdmp --V_WD_nominal, A_WD_nominal, direction--> FrenetSerretFrame
-    FrenetSerretFrame --t_p, t_r--> PhaseController("wrench") --nu--> CDMP nu
-    constant F_T, CDMP quaternion_WD, CDMP direction --> PhaseController
-    CDMP p_WD + (0, 5 mm, 0), CDMP quaternion_WD (measured tool pose, T)
-      and CDMP p_WD, quaternion_WD (desired pose, D) --> Displacement("d")
-    CDMP kernel_vector, direction; PhaseController nu; Displacement d
-      --> RlsLearner --weights--> CDMP weights
-
-F_T is a constant 10 N push along the Frenet-Serret frame's start tangent
-(:func:`frame_at_path_start`), expressed in the tool frame of the policy's
-start orientation (:func:`push_in_start_tool_frame`); the tool's
-orientation is the desired one, so the push turns with the tool, not with
-the path.  nu starts at 0.9 and falls to about 0.55 as the path turns down
-towards the hole, so the 5000 ticks cover about 70 % of the path
-(``setup.learning_stack.progress_reached`` gives the figure of the run);
-the per-tick cost hardly depends on where on the path the tick is.  The
-tool is the desired pose 5 mm off in world y (an ``Adder`` of p_WD and a
-constant), so d = (0, 5 mm, 0, 0, 0, 0) at every tick and the learner (K_l
-of :func:`displacement_gain` at fraction 0.5) updates the weights at every
-tick, as it does while an operator holds the tool off the path: every tick
-pays for the RLS update and the CDMP's unpacking of the new weights.
-
-``learning_stack_breakdown_us`` times, in a second pass, the stack built up
-system by system, the four diagrams interleaved repeat by repeat so that
-drift of the machine affects them alike (each figure is per tick):
-
-* ``cdmp``: the CDMP alone at a constant nu = 1 (as ``leafsystem_step``);
-* ``cdmp_frame_phase``: the CDMP, the Frenet-Serret frame and the phase
-  controller closing the nu loop (no displacement, no learner);
-* ``stack_learner_idle``: the whole stack with K_l = 0: the displacement and
-  the learner's bookkeeping (inputs, filtered regressor) run, no weight
-  changes;
-* ``stack``: the whole stack as above, re-timed beside the other three (its
-  difference to ``learning_stack_step_us`` shows the run-to-run noise).
-
-Successive differences are the cost of the frame and phase controller, of
-the displacement and the idle learner, and of the learning itself (the RLS
-update of eqs (25)-(26) plus the CDMP's unpacking of changed weights);
-:func:`format_report` prints them.  Differences of noisy medians can come
-out slightly negative where a stage costs little.
-
-Each figure is the median over ``repeats`` runs of a full 5 s rollout
-(diagram construction excluded); timings on a shared machine are noisy, so
-the report gives the ratio of ours to the peer's measured back to back, not
-absolute targets.  Reproduction errors of both libraries on the
-demonstration are reported beside the timings: a faster step is only worth
-having at equal or better accuracy.
+How the learning stack is timed, and the numbers: ``docs/experiments/bench.md``.
 """
 
 from __future__ import annotations

@@ -37,22 +37,6 @@ figure                 source                     drawn by
 ``--only`` takes the names of the first column (``stability`` for all the
 stability figures) and runs only the sources they need.
 
-``--quick`` shortens the simulations (a smoke test: 75 s of CPU time, about
-100 s on a busy two-core machine): one pass per scenario at twice the
-operator's speed (point: the last leg of the built-in first pass, forward
-over the whole path; peg-in-hole: the built-in first pass; grinding: the
-first leg of it), no press at the path's ends, an operator who waits at
-most 1 s for the robot at the end of a leg, a 30 s limit on each session,
-a velocity pass for point variant a only, no first-shoe replay in
-grinding, and ``kinrefine stability --quick``.  The figures are the same
-set (less any that ``kinrefine stability`` draws only without
-``--quick``), with shorter sessions behind them; ``figures.json`` records
-each change.
-
-The command line sets ``OPENBLAS_NUM_THREADS=1`` unless the caller set it
-(``kinrefine.cli``): the fits are small least-squares problems that BLAS
-threads only slow down on a busy machine.
-
 Output in ``DIR``: each figure as ``NAME.pdf`` (vector) and ``NAME.png``
 (300 dpi), in the one style of :mod:`kinrefine.diagrams.style`;
 ``data/SOURCE/`` with each source's ``metrics.json`` (or
@@ -72,6 +56,8 @@ stability command's log; and ``figures.json``:
   figures, drawn inside their command) and ``seconds`` (its sources' and
   its own: what regenerating this figure alone costs; figures that share a
   source count it each).
+
+What ``--quick`` shortens, and its time: ``docs/experiments/bench.md``.
 """
 
 from __future__ import annotations

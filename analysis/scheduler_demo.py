@@ -39,35 +39,7 @@ becomes k_after = 10 k_before and the goal steps ``penetration`` deeper:
 the path runs into a stiffer part (the learner must undo a new press
 against it).
 
-Decisions where the paper is silent:
-
-* **Stiffnesses.** k_after = 5e4 N/m, the contact ``ur10-assembly``'s part
-  meets at the housing (two geometries of the default 1e5 N/m point
-  stiffness in series, :mod:`kinrefine.models.environments`); k_before =
-  5e3 N/m a compliant part of the pass before it (a chamfer's guide, a
-  softer fixture).  The ur10-assembly scenario itself does not yet reach
-  the bore reliably (its module docstring): its arm and sensor are used
-  here, against a spring whose stiffness is known and can jump.
-* **The three gains.**  ``scheduled``: the GainScheduler's, margin 0.1
-  (:mod:`kinrefine.systems.gain_scheduler`).  ``free_motion``: the same
-  margin below K_l* against the operator's hand (800 N/m, the scheduler's
-  floor and the point scenario's operator stiffness): the gain one tunes
-  while guiding in free space.  ``safe``: the same margin below K_l*
-  against k_after, the stiffest contact of the pass: the fixed gain that
-  is safe throughout.  K_l* of the two fixed gains is the UR10 loop's own
-  (:meth:`~kinrefine.analysis.stability_multibody.MultibodyLoop.critical_gain`).
-* **Divergence criterion** after the jump (:meth:`SchedulerRun.growth`):
-  max |F| over the last second of the stiff part against max |F| over its
-  first second, > 1 divergent.  A run is also divergent, and stopped, when
-  the joint controller commands more than an actuator's effort limit (the
-  UR10 URDF's 330, 330, 150, 54, 54, 54 N m): the plant clamps the torque
-  there (measured: the elbow's 150 N m binds first, at ~150-300 N along
-  the normal), so the loop is no longer the one analysed, and a real UR10
-  would be in a protective stop.
-* **Learning speed** on the soft part: the time until |F| stays below
-  ``settle_fraction`` (10 %) of its peak (:meth:`SchedulerRun.settling_time`),
-  and the residual max |F| over the last second before the jump against
-  the peak.
+Decisions: ``docs/experiments/stability.md``.
 """
 
 from __future__ import annotations

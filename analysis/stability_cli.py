@@ -24,51 +24,6 @@ tangent, 500 N/m normal, 4.5 kg) and ``lwr4`` (500 N/m, 4.0 kg) for a and c
 (in c every direction is compliant, so the normal stiffness is used along
 the tangent too).  Default: the paper's robot of the variant.
 
-``DIR/stability.json`` keys:
-
-* ``variant``, ``robot``, ``quick``: the arguments.
-* ``loops``: one entry per loop name, each with
-  * ``gain_name``, ``gain_unit``: the swept gain (K_l [m/N] in b, K_l [-]
-    for displacements, k_1 [1/N], k_3 [1/m]).
-  * ``parameters``: the loop's parameters (k_robot [N/m], mass [kg] or
-    omega_n [rad/s], rls_gain, nu, tau [s], time_step [s], ...).
-  * ``k_env_grid`` [N/m] (K,), ``gain_grid`` (G,).
-  * ``spectral_radius`` (K x G): the sampled model's max |eig|, < 1 stable;
-    for b also ``spectral_radius_multibody`` (K x G) of the UR10 diagram.
-  * ``critical_gain``: {method: (K,) list}, inf written as null; methods
-    ``analytic`` (bisection on the spectral radius) and the closed forms
-    (b: ``jury``, ``drake``, ``multibody``, ``closed_form``,
-    ``jury_cubic``, ``routh``, ``quasi_static``; a/c: ``closed_form``,
-    ``routh`` where the loop has one).
-  * ``eigenvalue_loci``: {"k_env": [...], "gains": (L,), "real", "imag":
-    (len(k_env), L, n)}: all eigenvalues along the gain sweep, by
-    decreasing modulus.
-  * b only, ``agreement``: {"reference": "analytic", "k_env": the decades
-    1e2-1e6 [N/m], "critical_gain": {method: (5,)} for ``analytic``,
-    ``drake`` (not with ``--quick``), ``multibody`` and ``closed_form``,
-    "max_relative_deviation": {method: max |K_l* / analytic - 1| over
-    ``k_env_grid``}}; printed as a table by the command
-    (:func:`agreement_table`).
-  * b only, not with ``--quick``, ``time_domain_multibody``: one entry per
-    k_env of :data:`~kinrefine.analysis.stability_multibody.TIME_DOMAIN_K_ENV`
-    (1e2, 1e4, 1e6 N/m), the full nonlinear UR10 diagram simulated at 0.8
-    and 1.2 times its own linearisation's K_l*
-    (:func:`~kinrefine.analysis.stability_multibody.confirm_multibody_in_time_domain`):
-    ``k_env`` [N/m], ``critical_gain`` [m/N], ``window`` (one period of the
-    dominant mode) [s], ``duration`` [s], and ``runs``, each with the
-    fields of :class:`~kinrefine.analysis.stability.TimeDomainCheck`
-    (``K_l``, ``factor``, ``predicted_radius``, ``predicted_rate`` and
-    ``observed_rate`` [1/s], ``envelope_ratio``, ``divergent``,
-    ``peak_force`` [N]) and the logged ``t`` [s], ``F`` [N].  The
-    divergence criterion (:func:`~kinrefine.analysis.stability.envelope_ratio`):
-    max |F| over the last window against max |F| over the second; > 1 is
-    divergent.
-  * b only, not with ``--quick``, ``time_domain_station``: the same at
-    :data:`STATION_K_ENV` (1e4 N/m) with the UR10 station's stiff arm
-    (``arm="station"``: Drake's differential IK, torque saturation, the
-    wrist F/T sensor; :data:`~kinrefine.analysis.stability_multibody.ARMS`).
-* ``seconds``: wall time of the computation.
-
 ``--scheduler-demo`` (variant b, ur10) runs
 :func:`~kinrefine.analysis.scheduler_demo.run_scheduler_demo` instead of the
 sweep: the UR10 station's stiff arm (differential IK, torque limits, wrist
@@ -87,6 +42,8 @@ circle); with ``time_domain_multibody``, ``normal_learning_time_domain``
 (F(t) of each run, the criterion's windows shaded).  ``--quick`` uses
 12 x 12 grids instead of 30 x 30 (b: and skips the Drake-diagram
 bisection and the time-domain runs, the slowest parts).
+
+The keys of ``stability.json``: ``docs/experiments/stability.md``.
 """
 
 from __future__ import annotations

@@ -17,49 +17,6 @@ The diagram (all at T = 1 ms, all convertible to AutoDiffXd)::
     plant state --> NormalSpringEnvironment --spatial force--> plant
                                             --F--> sensor holds --> ForcingLearner
 
-Modelling decisions:
-
-* **Plant.** UR10 (:func:`~kinrefine.models.ur10.add_ur10`) with the peg
-  (:func:`~kinrefine.models.tools.add_tool`) at q_home, the drive inertia
-  of :data:`~kinrefine.systems.stiff_arm.UR10_REFLECTED_INERTIA` on the
-  actuators as in :func:`~kinrefine.systems.stiff_arm.make_stiff_arm`, a
-  discrete plant with ``SetUseSampledOutputPorts(False)`` so that its only
-  state is one discrete group [q, v] (DRAKE_NOTES.md).  No collision
-  geometry: the contact is the environment system below.
-* **Inner loop.** Drake's InverseDynamicsController on a continuous copy of
-  arm and tool (:func:`~kinrefine.systems.stiff_arm.make_controller_plant`),
-  Kp = wn^2, Kd = 2 wn (20 Hz): the stiff arm's own controller.  It is C++
-  and converts to AutoDiffXd (checked: ``ToAutoDiffXd`` of the diagram
-  works), so no TemplateSystem stand-in is needed.  Gravity is compensated
-  exactly (same model), so q_home with v = 0 is an equilibrium.  The
-  plant clamps the actuation at the URDF's effort limits (330, 330, 150,
-  54, 54, 54 N m; measured, the controller itself does not saturate): the
-  linearisation is at rest, far from them, but a divergent run in the time
-  domain ends in a limit cycle where the elbow's 150 N m binds (~150-300 N
-  along the normal).
-* **Cartesian -> joint map.** Drake's DifferentialInverseKinematicsIntegrator
-  is double-only (it has no AutoDiffXd instantiation).  It is modelled at
-  the operating point by its linearisation: its state is q_d of the last
-  tick, so a ZeroOrderHold carries p_d one tick, and q_d = q_0 + J^-1 [0;
-  n] p_d (J the 6 x 6 spatial Jacobian of the TCP E at q_0, rows [w; v],
-  the orientation held).  This tick is the one difference of timing to the
-  reduced model, whose arm sees p_d in the same tick: it adds T to the
-  loop delay (about -1 % of K_l*, closed form (d) with eps + w_c T).
-* **Environment.** :class:`NormalSpringEnvironment`: a frictionless linear
-  spring-damper plane through E at q_0, normal n into the environment:
-  x = n . (p_WE - p_WS), F = -k_env x - c_env x' applied at E as an
-  ExternallyAppliedSpatialForce (force F n in W).  Bilateral and linear, as
-  in the reduced model; k_env and c_env are numeric parameters, so one
-  AutoDiffXd diagram serves a whole sweep.
-* **Sensor.** The learner reads F of the environment through
-  ``sensor_delay_steps`` ZeroOrderHolds: an ideal contact-force sensor.  The
-  stack's wrist sensor also reads the peg's inertial force m_peg x'' (0.19
-  kg against 3.9 kg of operational-space inertia, 5 % at the contact
-  resonance, nothing at the CDMP's 4.8 rad/s where the loop crosses over).
-* **CDMP and learner.** :class:`~kinrefine.analysis.admittance_loop.CdmpAxis`
-  and :class:`~kinrefine.analysis.admittance_loop.ForcingLearner` of the
-  reduced loop, unchanged.
-
 The diagram's update is x_{k+1} = A(K_l) x_k near the operating point with
 A affine in K_l (K_l multiplies the learner's input only), so
 :class:`MultibodyLoop` takes A_0 = A(0) and E = A(1) - A(0) from two
@@ -68,21 +25,7 @@ for K_l* (:meth:`MultibodyLoop.critical_gain`).  The reduced model it is
 compared with (:meth:`MultibodyLoop.reduced_params`) has k_robot =
 1 / (n^T C n), C the TCP compliance J_v M^-1 J_v^T / Kp, and omega_n = wn.
 
-Time domain (:func:`confirm_multibody_in_time_domain`): the float diagram
-simulated from the operating point with a forcing offset of 0.1 mm
-(:func:`simulate_multibody_loop`) at 0.8 and 1.2 times the K_l* of its own
-linearisation, judged by the reduced loop's envelope criterion
-(:func:`~kinrefine.analysis.stability.envelope_ratio`: max |F| over the
-last window against the second, one dominant period each, > 1 divergent)
-and compared with the dominant eigenvalue's rate.  At 1e2, 1e4 and 1e6
-N/m, half a decade of predicted change: ratios 0.24-0.26 at 0.8 K_l*
-(bounded) and 3.1-3.3 at 1.2 K_l* (divergent), rates within 1-8 % of the
-eigenvalues' (-0.21 and +0.18 /s: the loop is self-similar in rho K_l
-k_eff, so no stiffness diverges faster in units of K_l*).  With the UR10
-station's own stiff arm in place of the analysed chain (``arm="station"``,
-:data:`ARMS`: differential IK, torque saturation, wrist F/T sensor) at
-1e4 N/m: 0.25 and 3.30, against 0.25 and 3.29: the IK's linearisation and
-the ideal sensor are not what sets K_l*.
+Modelling decisions and the time-domain check: ``docs/experiments/stability.md``.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ follows its new weights while the simulation runs.  A final velocity pass
 (K_l = 0, normal stiffness raised) samples nu along the path and regresses
 the speed profile (eq 11).
 
-Variants (Section III; METHOD.md):
+Variants (Section III; docs/method.md):
 
 * ``a``: stiff along the tangent (3000 N/m), compliant in the normal plane
   (500 N/m), as the paper's Panda; d of eq (21), nu from the wrench (eq 18).

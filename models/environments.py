@@ -14,59 +14,6 @@ collision geometry for contact and visual geometry (coloured) for Meshcat:
 - :func:`add_pole_socket`: the socket a vacuum-cleaner pole segment is
   pushed into in the bimanual LWR 4 assembly.
 
-Contact model
--------------
-The fixtures use Drake's compliant *point* contact, and every ``add_*``
-function sets it explicitly with ``plant.set_contact_model(ContactModel.
-kPoint)`` (:func:`use_point_contact`).  The reason is the later stability
-analysis: the learning loop of the paper's variant b) closes through the
-environment, so the environment stiffness k_env must be a single, known
-number.  Point contact gives exactly that, a normal force
-f = k (1 + d v) x for a penetration x; hydroelastic contact gives a force
-that grows with the overlap *area* (a stiffness that depends on the contact
-patch), so it is not used, and without hydroelastic properties on the
-geometries Drake's default (hydroelastic with fallback) would silently be
-point contact anyway: we say so instead.
-
-Drake combines the two geometries' point-contact parameters of a pair as
-two springs in series (Drake's "Modeling Compliant Contact" documentation,
-and measured below)::
-
-    k = k1 k2 / (k1 + k2)                       (effective_normal_stiffness)
-    d = k2 / (k1 + k2) d1 + k1 / (k1 + k2) d2   (effective_dissipation)
-    mu = 2 mu1 mu2 / (mu1 + mu2)                (effective_friction)
-
-so the stiffness a tool sees is *not* the fixture's alone: a tool of
-1e5 N/m (the default of :func:`~kinrefine.models.tools.add_tool`) against a
-fixture of 1e5 N/m sees 5e4 N/m.  A box-on-box or cylinder-on-box point
-contact is one contact point per geometry pair (at the deepest vertex), so
-a flat face resting on a plate has the stiffness above and no rotational
-stiffness from the area: a free peg can rock on a corner.
-
-Point contact pushes along the direction of least penetration, so at an
-edge the normal flips sideways once the penetration exceeds the lateral
-overlap: a peg landing on the hole's rim with an overlap smaller than its
-peak penetration slides in through the edge.  Measured with the 0.29 kg
-peg on a vertical joint, 7.9 N load (static penetration 0.16 mm at
-5e4 N/m): placed on the rim it holds at 0.3 mm overlap and tunnels at
-0.2 mm (a step load overshoots to twice the static value); arriving at
-0.5 m/s it needs more than 0.5 mm (one step's travel, v dt).  Misalignments
-of a millimetre or more, as in the scenario, are unaffected.
-
-Solver
-------
-Discrete plants (time step 1 ms) use Drake 1.51's default discrete contact
-solver, SAP with the ``kLagged`` approximation; this module does not change
-it.  Measured with a 0.19 kg peg on a prismatic joint pressed with 21.9 N:
-the static penetration equals F / k_eff to 1e-5 for k_eff from 9e3 to
-5e7 N/m (SAP's near-rigid regularisation does not bias equilibria).  The
-*transient* is resolved only while the contact's half period
-pi sqrt(m / k_eff) spans several steps: 6 ms at 5e4 N/m for the peg, but
-under two steps above ~5e5 N/m, where the first penetration is set by the
-step (v dt) rather than by k.  The implicit solver also damps: a peg
-dropped at 0.1 m/s with zero Hunt-Crossley dissipation rebounds at 0.6 of
-its speed at 5e4 N/m.
-
 Defaults
 --------
 ``stiffness`` 1e5 N/m, ``dissipation`` 5 s/m and ``friction`` 0.3 match
@@ -77,6 +24,9 @@ mounting, the F/T sensor and the tool: 1e4-1e6 N/m is the usual range for
 such set-ups, and 5e4 N/m is 17-100 times the paper's robot stiffnesses
 (3000 and 500 N/m), so contact still dominates, while the transient of a
 light tool stays resolved at 1 ms (above).
+
+The contact model and the solver, as Drake computes them: ``docs/method.md``,
+section "Drake facts the code relies on".
 """
 
 from __future__ import annotations

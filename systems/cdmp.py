@@ -13,10 +13,10 @@ Equations implemented (numbers are the paper's):
 * phase, eq (5): tau s' = -nu alpha_s s;
 * forcing terms, eqs (8)-(10): f = x(s) W with x(s) from
   :mod:`kinrefine.systems.kernels`, W = [W_p W_o] in R^(N x 6);
-* speed profile, eq (11), on the normalised kernels (METHOD.md, slip 2): the
+* speed profile, eq (11), on the normalised kernels (docs/method.md, slip 2): the
   applied scaling is nu = nu_cmd * nu_profile(s), and w_nu = 1 gives
   nu_profile = 1 exactly;
-* direction switch, eqs (12)-(15), with the *phase* constant (METHOD.md,
+* direction switch, eqs (12)-(15), with the *phase* constant (docs/method.md,
   slip 1): s_bar = exp(-alpha_s) / s, z_bar = -z, eta_bar = -eta and
   nu_bar = |nu|.
 
@@ -658,7 +658,7 @@ class CartesianDmp:
 
         A learner changes the weights of the CDMP that is running.  The other
         one must then describe the same refined path, or the operator,
-        turning round, would follow the old one (METHOD.md, "two CDMPs, one
+        turning round, would follow the old one (docs/method.md, "two CDMPs, one
         path").  Its forcing terms are refitted, exactly as :meth:`fit` fits
         a demonstration (eqs 1-10, end constraint included), to the source's
         own path reversed in time: there are no phase errors in that data, so

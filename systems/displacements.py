@@ -1,7 +1,7 @@
 """The displacement vectors that drive the recursive learner, eqs (19)-(22) and (24).
 
 Three signals feed the weight update of eq (25), one per robot set-up
-(METHOD.md, "Variants"):
+(docs/method.md, "Variants"):
 
 * d, eq (21): the pose error [p - p_d; log(q * conj(q_d))] of a robot that is
   compliant in the normal plane (Panda);

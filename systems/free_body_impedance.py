@@ -11,7 +11,7 @@ eqs 30-32), written for a body of mass m and rotational inertia I_T:
 with K_p = R_WF K_p' R_WF^T and K_q = R_WF K_q' R_WF^T (eq 32), K' diagonal in
 the Frenet-Serret axes (tangent, normal, binormal).  Stiffnesses are physical
 (N/m, N m/rad of rotation vector); the damping is critical per axis,
-D = 2 sqrt(K' m) and D_q = 2 sqrt(K_q' I) (METHOD.md slip 4: the paper's
+D = 2 sqrt(K' m) and D_q = 2 sqrt(K_q' I) (docs/method.md, slip 4: the paper's
 D = 2 sqrt(K) assumes unit inertia, and its D_q = 2 sqrt(K_p) is a typo).
 The feed-forward terms make the tool track the desired motion exactly when
 nothing pushes it, so a force displaces it by K^-1 F in steady state: the

@@ -9,59 +9,8 @@ phase as if nu = 1 (:meth:`CartesianDmp.nominal_rates`): they describe the
 path's geometry and stay defined while the operator holds the policy still
 (nu = 0), when the actual velocity vanishes.
 
-Decisions where the paper is silent or degenerate (METHOD.md, "Frenet-Serret
-degeneracy" and "Orientation tangent"):
-
-* **Direction.** The nominal rates point along the motion of the *active*
-  CDMP, which is backwards along the path while the reverse CDMP runs.  The
-  tangent is t = direction v / |v|, so t always points along the path's
-  forward direction: the frame is continuous across a direction switch, and
-  eq (18) keeps its meaning (a push along +t_p moves the policy forward,
-  nu > 0, whichever CDMP is active).  The reverse CDMP's nominal
-  acceleration at a point equals the forward one's (p_r(t) = p(tau - t) has
-  p_r'' = p''), so b = t x a needs no sign change.
-* **Slow motion: hold.** Below ``min_speed`` (default 1e-3 m/s at nu = 1)
-  the direction of v is round-off and fit residual (the CDMP fitted to the
-  bundled demonstration moves backwards, by 3.5 um, for its first 30 ms),
-  so the whole frame is held (the Appendix: "we suspend the updating of
-  R_t").  With no frame yet and no speed, the world axes are output
-  (t = x_W) until the path first moves: a diagram whose operator must push
-  the policy off its start seeds the frame with :func:`frame_at_path_start`.
-* **Straight segments: parallel transport.** Where the normal acceleration
-  |t x a| is at most ``min_normal_acceleration`` (default 1e-2 m/s^2 at
-  nu = 1) the binormal of eq (32) is undefined; the previous normal is
-  transported instead, n = normalise(n_prev - (n_prev . t) t), b = t x n
-  (when n_prev lies within 45 deg of the new t, after a hold at a corner,
-  b_prev is transported instead, n = b x t: one of the two always keeps at
-  least half of its length).  With no previous frame n starts as the world
-  axis least aligned with t, projected onto the normal plane.
-* **Curved segments: eq (32), sign-continuous.** b = t x a / |t x a|,
-  n = b x t, then n and b are both negated when n . n_prev < 0.  At an
-  inflection point the curvature normal swaps sides, and without this rule
-  the frame would turn by 180 deg about t.  A stiffness R_t K' R_t^T does
-  not see that turn (the quadratic form ignores the signs of n and b), but
-  everything that reads n and b with their signs does: the displacement in
-  (n, b) coordinates, a filtered or rate-limited R_t, the logged frame.
-  With anisotropic normal / binormal stiffness the frame must turn about t
-  only where the path's normal plane really turns.  One turn the rule
-  cannot remove: where a straight segment meets a curve, the transported
-  normal jumps to the curvature normal (41 deg at 0.84 s and 64 deg at
-  3.5 s on the bundled demonstration), exchanging normal and binormal
-  compliance abruptly.  It is inherent to the Frenet-Serret frame (a
-  rotation-minimising frame would avoid it); with equal normal and binormal
-  stiffness, as in all three of the paper's set-ups, it does not reach the
-  controller.
-* **Orientation tangent: not held.** t_r = direction w / |w| when
-  |w| > ``min_angular_speed`` (default 1e-2 rad/s at nu = 1), else 0.  A
-  zero t_r makes the rotational term of eq (18) contribute nothing on a pure
-  translation and leaves the rotational part of eq (24) unprojected; a held
-  t_r would keep steering nu by torques about an axis the path no longer
-  turns about.
-* **Faults.** A non-finite input holds the last frame and gives t_r = 0: no
-  output is ever NaN.
-
-The math is in plain floats (``math``), not numpy: it runs at 1 kHz, where
-numpy's per-call overhead on 3-vectors exceeds the arithmetic.
+The decisions where the paper is silent: ``docs/method.md``, section
+"Decisions where the paper is silent", the Frenet-Serret frame.
 """
 
 from __future__ import annotations

@@ -24,68 +24,8 @@ the tangent, normal and binormal, the columns of R_WF), so that
     tau = J^T (Lambda (A_WD - Jdot v) + K e + D edot - F_ext_W)
           - K_n (M - J^T Lambda J) v + C v - tau_g.
 
-Decisions where the paper is silent or loose (METHOD.md, slip 4):
-
-* **Physical stiffness.** With the F_ext_W term left out, the closed loop
-  is Lambda (A_WE - A_WD) + D (V_WE - V_WD) + K (x_E - x_D) = F, F the
-  wrench the environment (the operator) applies at E.  So K' is a real
-  stiffness, [N/m] and [N m/rad] of rotation vector: a steady force along
-  an FS axis displaces E by F / K'_i, the compliance the operator feels
-  and the paper's "3000 N/m tangential, 500 N/m normal and binormal" on
-  the Panda.  The literal eq (30) with K as an acceleration gain would give
-  a stiffness Lambda K that changes with the configuration.
-* **Critical damping.** The paper's D = 2 sqrt(K) is critical for unit
-  inertia, which eq (29) provides in its task coordinates: there the loop
-  is edd + D_a ed + K_a e = 0.  So D_a = 2 sqrt(K_a), the principal square
-  root of K_a = Lambda^-1 K, i.e. D = 2 Lambda (Lambda^-1 K)^(1/2)
-  (:func:`task_inertia_and_critical_damping`): in the eigen-coordinates of
-  K_a every mode is a critically damped double root, D = 2 sqrt(K) per
-  axis, the coupling of Lambda between the FS axes and between rotation
-  and translation included.  D is symmetric positive definite, so the
-  impedance is passive.  (A per-axis D'_i = 2 sqrt(K'_i r_i^T Lambda r_i)
-  ignores that coupling; on the Panda at home with a tilted FS frame it
-  left a mode with damping ratio 0.64.)
-* **External wrench.** ``F_ext_W`` is the wrench [torque; force] the
-  environment applies *on* the arm at E, expressed in W (the paper's F, M
-  with the opposite sign: its eq (27) writes the arm's torque balance with
-  the wrench the arm applies).  Compensating it, as eq (29) does, cancels
-  its effect on the motion: the arm then tracks the CDMP rigidly whatever
-  the measured wrench, the stiff robot with an F/T sensor of variant (b).
-  Leave it disconnected (zero) for the compliant variants (a) and (c),
-  where the operator's force is what displaces the tool.
-* **Null space.** K_n is a scalar rate [1/s]: the dynamically consistent
-  null-space velocity N v decays as exp(-K_n t) (to first order in v).
-* **Saturation.** The torque is clipped per joint at the actuators' effort
-  limits, after the whole law; clipping breaks the task / null-space
-  decoupling, so a saturated command is flagged on ``saturated``.
-* **Singularities.** The pseudo-inverse of eq (28) is the inverse at full
-  rank; no damping of the inverse is added, so the arm must stay away from
-  singular configurations (near one, Lambda and the torque grow until the
-  limits clip them).
-* **Faults.** A non-finite input (or a non-finite torque) gives the gravity
-  compensation -tau_g only, a safe hold; if the positions themselves are
-  non-finite the torque is zero.  No output is ever NaN.
-
-The controller holds its own plant of its scalar type (converted from the
-one given, which may be the simulated plant or a continuous copy of it) and
-its own context of that plant.  Other model instances in that plant are held
-at their default state; the task and the torques use the arm's columns only.
-Everything is computed on demand from the inputs (no state), so the output
-has direct feedthrough and the closed loop linearizes.
-
-Two cache entries carry the work of a tick: the state-dependent terms
-(:class:`ArmKinematics`: M, C v, tau_g, J, Jdot v, the pose and velocity of
-E, Lambda^-1), computed once per change of ``estimated_state`` (one reset
-of the internal plant context), and the torques, computed from them once
-per change of any input.  All six outputs read these two entries.  Floats
-take :func:`impedance_torque_float` (a Cholesky solve with M and one 6 x 6
-symmetric eigensolve; no inverse, no matrix square root); AutoDiffXd takes
-:func:`impedance_torque`, eq (29) term by term.  The two agree to
-round-off.  With ``backend="numba"`` (the default when numba imports) the
-float path's arithmetic after the plant calls, the input checks and the
-saturation run compiled (:func:`~kinrefine.systems.station_kernels.task_inertia`,
-:func:`~kinrefine.systems.station_kernels.impedance_law`), equal to the
-Python float path to round-off; the AutoDiffXd path is unchanged.
+The decisions where the paper is silent: ``docs/method.md``, section
+"Decisions where the paper is silent", the impedance controller.
 """
 
 from __future__ import annotations

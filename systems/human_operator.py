@@ -36,77 +36,8 @@ correction by the target's slope times the lead, one way forward and the
 other way back: the passes would not converge.  :func:`hand_wrench` is the
 spring-damper F_pull, M alone.
 
-Decisions where neither the paper nor the brief fixes the model:
-
-* **Interpolation.** Positions are interpolated linearly between the knots
-  of the target path and orientations by slerp, written as
-  q(u) = exp(u log(q_k+1 * conj(q_k))) * q_k on sign-continuous knots, so
-  the rates per unit progress are the exact derivatives of the interpolant
-  (constant on each segment) and the feed-forward matches the pose.
-* **Lead limit.** The hand moves at most at the leg's speed toward ``to``
-  and never more than ``max_lead`` ahead of the robot's *observed* progress;
-  if it is further ahead (the robot fell back), it comes back at the leg's
-  speed rather than jumping.  ``max_lead`` must exceed speed x reaction
-  delay (0.03 at the default speed and delay) plus the stretch the phase
-  controller needs to move at that speed, or the hand throttles the robot.
-* **End of a leg.** A leg ends when the observed robot progress is within
-  ``tolerance`` of ``to`` or, failing that, ``patience`` seconds after the
-  hand itself arrived at ``to``.  The second rule is needed at the ends of
-  a policy that starts and ends at rest: there the pose hardly changes with
-  progress (on the bundled demonstration progress 0.99 lies 0.04 mm from the
-  end pose), so the spring cannot push the robot the last per cent, and an
-  operator who sees the robot stop turns round.
-* **Felt tangent** (``feel_tangent=True``, the ``t_p`` input).  The robot
-  of variant (a) is stiff along its Frenet-Serret tangent t_p and compliant
-  across it; pushing the tool is how the operator moves the phase, and a
-  person pushes along the axis the tool gives way on, which they feel.  The
-  chord of the *intended* path is not that axis wherever the robot's path
-  and the intended one differ in direction: a push along the chord then
-  has a part across t_p, which the 500 N/m normal plane yields to (a 10 N
-  push 20 deg off t_p displaces the tool by 7 mm), and the learner, which
-  removes only the part along t_p (d'' of eq 24), absorbs that deflection
-  as a correction the operator never meant (in the Panda peg-in-hole
-  descent t_p tilted by up to 47 deg in the first pass while the chord
-  stayed vertical).  With the input, push and pull are split along and
-  across the stack's t_p, the axis the controller's stiffness uses;
-  without it (or if it is not a unit vector) the chord is used.  Which
-  operator is the better model is an open question: on ``panda-pih`` the
-  felt tangent did not help (see that scenario's
-  ``operator_feels_tangent``).
-* **Turn pause.** Every leg after the first begins with ``turn_pause``
-  seconds of holding still; the ``leg`` output shows the new leg from the
-  tick the old one ended, one reaction delay after the robot reached it.
-* **Noise.** Force and torque noise are white Gaussian noise through a
-  first-order low-pass (the exact discretisation of an Ornstein-Uhlenbeck
-  process, so the stationary standard deviation is the given one at any
-  time step), added in the world frame while the hand holds the tool.  A
-  first-order low-pass at 10 Hz puts the power below the upper edge of the
-  8-12 Hz tremor band; it does not reproduce the tremor's spectral peak.
-  The filter starts at zero (a transient of 1 / (2 pi f_c), 16 ms at
-  10 Hz).
-* **Determinism.** The white noise of tick k is row k mod 1024 of a block
-  drawn by a numpy Generator seeded with (noise_seed, k // 1024), the
-  Generator being created in the discrete update when a new block is
-  needed, and the tick counter lives in the discrete state.  So the noise is
-  a function of the seed and the context, not of the system's history: a
-  re-simulation from a fresh context (or a second Simulator on the same
-  system) reproduces it without rebuilding anything.  Caveats: another
-  ``time_step`` gives another realisation, and a numpy release that changed
-  its normal-variate algorithm would too.
-* **Delay.** The robot's progress is observed reaction_delay / time_step
-  ticks late (rounded to whole ticks) through a ring buffer in the discrete
-  state; a non-finite progress input counts as "not seen" (the last finite
-  value is repeated).  Only the hand's planning sees the delay: the spring
-  acts on the measured pose at once, as muscle does.
-* **Non-finite pose inputs** give a zero wrench: the hand never pushes with
-  NaN.  Once the plan is finished the hand lets go (zero wrench, no noise).
-* **Cost.** The 1 kHz update and output work on plain floats (numpy's
-  per-call overhead on 3-vectors exceeds the arithmetic), the state is one
-  flat vector, and the wrench is computed once per context change and shared
-  by both wrench outputs through a cache entry.  With ``backend="numba"``
-  (the default when numba imports) the wrench and the update run as
-  compiled kernels (:mod:`kinrefine.systems.station_kernels`), the same
-  float operations in the same order: bit-identical.
+The decisions where the paper is silent: ``docs/method.md``, section
+"Decisions where the paper is silent", the simulated operator.
 """
 
 import bisect

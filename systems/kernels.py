@@ -7,7 +7,7 @@ the path) and c_N = exp(-alpha_s) (its end).  Widths come from the spacing,
 at exp(-1/4) of their peak: enough overlap for a smooth forcing term, little
 enough that one kernel's weight stays local.
 
-Two kernel vectors are used (METHOD.md, slip 2):
+Two kernel vectors are used (docs/method.md, slip 2):
 
 * the forcing-term vector x(s) of eq (10), normalised and multiplied by s, so
   the forcing term fades as s -> 0 and the system converges to its goal;
@@ -65,7 +65,7 @@ class PhaseKernels:
         return psi * (s / psi.sum(axis=1, keepdims=True))
 
     def profile_matrix(self, s: np.ndarray) -> np.ndarray:
-        """Eq (11) kernels without the factor s (METHOD.md slip 2): (K, N)."""
+        """Eq (11) kernels without the factor s (docs/method.md, slip 2): (K, N)."""
         s = np.asarray(s, dtype=float)[:, None]
         psi = np.exp(-self.h * (s - self.c) ** 2)
         return psi / psi.sum(axis=1, keepdims=True)

@@ -10,7 +10,7 @@ of the path, t_p (eq 16) and t_r (eq 17), from
   (KUKA LWR 4): nu = k3 d_p . t_p + k4 d_q . t_r, with d = [d_p; d_q] of
   eq (21).
 
-Decisions where the paper is silent (METHOD.md, "Deadband"; slip 3: the
+Decisions where the paper is silent (docs/method.md, "Deadband"; slip 3: the
 quantity is nu, not tau):
 
 * **World wrench.** Eqs (19)-(20) are written in the paper's quaternion

@@ -10,98 +10,8 @@ from the displacement d (eq 21, 22 or 24):
 with the kernel vector x(s) of eq (10), and P = gamma I whenever nu changes
 sign.
 
-Decisions where the text is silent (METHOD.md):
-
-* **Meaning of K_l.** A constant forcing offset df moves the transformation
-  system's equilibrium by df / (alpha_z beta_z) (eqs 1, 3), and eq (3) acts on
-  2 log, while eq (21) gives the half rotation vector log.  So
-  :func:`displacement_gain` sets K_l = alpha_z beta_z kappa diag(1, 1, 1, 2,
-  2, 2): with the RLS gain P x^T x near 1, one update absorbs the fraction
-  kappa of the displacement into the path.  For the wrench displacement d'
-  of eq (22) (variant b, a stiff robot), :func:`wrench_gain` divides by a
-  reference stiffness, so kappa keeps that meaning for an environment of that
-  stiffness; the stability analysis studies other stiffnesses.
-* **Regressor (beyond the paper).** Eq (25) regresses the displacement on
-  x(s), but a weight change reaches the pose only through the transformation
-  system's second-order lag (natural frequency sqrt(alpha_z beta_z) per unit
-  of scaled time, a lag of about 2 / sqrt(alpha_z beta_z) = 8 % of the
-  path): the learner credits each displacement to kernels that did not cause
-  it.  With an ideal operator who holds the tool on the target, x(s) at
-  kappa = 1 reaches 1.2 mm RMS after one pass and then diverges (2.4, 6.0,
-  29 mm after passes 2-4), the instability METHOD.md reports.  The default
-  ``regressor="filtered"`` uses instead phi(s), x(s) passed through the same
-  transformation dynamics (alpha_z beta_z times the sensitivity dp/dW,
-  :meth:`RlsLearner._filter_regressor`): the classical filtered-regressor
-  least squares of adaptive control.  Eqs (25)-(26) are otherwise unchanged.
-  With it, kappa = 0.5 converges monotonically (7.1 -> 3.5, 2.5, 1.5, 1.1,
-  0.7 mm over five passes) with the same ideal operator.
-  ``regressor="kernel"`` is the paper's eq (25) as written.
-* **Augmented error (beyond the paper).**  The filtered regressor still
-  overshoots within a leg: d at tick k carries the weight history of the
-  last ~2 / sqrt(alpha_z beta_z) of scaled time through the lag, while
-  eq (25) treats d_k as the error of the current W_k, so every update made
-  inside that window is counted again when its effect arrives.
-  ``regressor="augmented"`` uses Monopoli's augmented error instead.  Let
-  H be the transformation system's response to a forcing input u, in
-  scaled time sigma, normalised to unit DC gain: psi'' = alpha_z beta_z
-  (u - psi) - alpha_z psi' (eqs 1-2 for alpha_z beta_z times the forcing's
-  share of the pose).  Eqs (1)-(3)
-  are linear in f (the orientation to first order in the rotation), so
-  since the last reset (a sign change of nu) the desired position is
-  p = p_0 + H[x^T W_p] / (alpha_z beta_z), p_0 the unforced response from
-  the state at the reset.  Eq (3) drives 2 log(g conj(q)): a constant f_o
-  holds 2 log(q conj(g)) = f_o / (alpha_z beta_z), so the half rotation
-  vector of eq (21) moves by H[x^T W_o] / (2 alpha_z beta_z).  With
-  c = (1, 1, 1, 2, 2, 2) (the factor of :func:`displacement_gain`) and the
-  operator's pose T, d = T - p_0 - H[x^T W] / (alpha_z beta_z c).  Had the
-  current W_k acted since the reset, the pose would be p_0 + H[x]^T W_k /
-  (alpha_z beta_z c) = p_0 + phi^T W_k / (alpha_z beta_z c) (phi = H[x]),
-  with the displacement
-
-      eps = d + (psi - phi^T W_k) / (alpha_z beta_z c),   psi = H[x^T W].
-
-  psi, the forcing actually applied, enters with a plus (the form
-  d + (phi^T W_k - psi) / ... doubles the error instead: 839 mm after one
-  pass in the tests' harness).  psi (6 channels, 12 states) is driven by
-  x(s)^T W_k, W_k the weights this tick's CDMP step uses (the learner's
-  state before the update), through the same discretised dynamics as phi,
-  and reset with it; both are advanced with tick k's input before the
-  update (one tick ahead of d_k, 1e-3 of the lag, as phi always was).
-  For constant W, psi = phi^T W to round-off and eps = d.  eps = T - p_0 -
-  phi^T W_k / (alpha_z beta_z c) is linear in W_k with regressor phi, so
-  eqs (25)-(26) on (phi, eps) are a consistent least-squares problem: no
-  update is counted twice.  The correction is in pose units: it suits d
-  of eq (21), not the wrench d' of eq (22); with d'' of eq (24) it is not
-  projected (the learner has no tangents), so its tangential part enters
-  eps.  With the ideal operator over the tests' three passes, kappa = 0.8
-  reaches 0.89, 0.58, 0.42 mm (kappa = 1: 0.60, 0.45, 0.41 mm), against
-  3.46, 2.61, 1.51 mm for the filtered regressor at kappa = 0.5 and 6.46,
-  7.36, 8.00 mm (diverging) for it at kappa = 0.8; the floor of ~0.2-0.4
-  mm is of the order of the resynchronisation's fit.
-* **Two CDMPs, one path.** Only the running CDMP learns.  At each sign change
-  of nu, the CDMP about to run is refitted to the path of the one that ran
-  (:meth:`CartesianDmp.resynchronised`), so the operator, turning round,
-  follows the refined path.  Nothing is refitted when nothing was learned, so
-  K_l = 0 leaves every weight bit-exact.
-* **No wind-up.** With lambda < 1, eq (26) divides the unexcited directions of
-  P by lambda every step.  Learning is gated on nu != 0 (the operator moves
-  along the path; a stopped phase excites one kernel vector only), and trace(P)
-  is capped at N gamma, which binds only when one phase is excited for long,
-  as at the ends of the path where the phase stops.
-* **End pose.** The phase stops at the end of the path (see
-  :mod:`kinrefine.systems.cdmp`), where x(s_end) is not zero, so updates
-  there move the end pose: it is refined like any other point, also while
-  the operator holds the robot at the end (``learn_while_stopped``, on by
-  default; off, the end pose learns only from the approach and converges
-  over more passes).  The transformation system reaches a refined end pose
-  only after tau, which neither CDMP's phase covers; the resynchronisation
-  blends that settling into the last tenth of the path and refits both
-  CDMPs to it (:meth:`CartesianDmp.resynchronised`), so the two stay one
-  path end to end (0.21 mm, 0.008 deg after the tests' three passes).
-  The start of the path is the reverse CDMP's end, refined the same way
-  while the operator runs back to it; a refined policy starts there
-  (:meth:`CartesianDmp.initial_state`), not at the demonstration's start,
-  which the packed weights never carry.
+The decisions where the paper is silent: ``docs/method.md``, section
+"Decisions where the paper is silent", the learner.
 """
 
 from __future__ import annotations
@@ -174,7 +84,7 @@ class RlsParams:
             reset at every sign change of nu anyway.
         gamma: P = gamma I at each reset [-].  gamma = 1 with x(s) of eq (10)
             (|x|^2 ~ 0.1 s^2) gives per-step RLS gains of a few percent, in
-            the stable range METHOD.md measured (gamma = 10 diverged).
+            the stable range of docs/method.md (gamma = 10 diverged).
         regressor: one of :data:`REGRESSORS` (module docstring).
         learn_while_stopped: learn while the phase is stopped at the end of
             the path (module docstring, "End pose").

@@ -15,58 +15,8 @@ Chain (all C++ but the two pose adapters and the sensor)::
     plant body poses -> TcpPose -> p_WT, quaternion_WT
     plant reaction forces -> WristForceTorqueSensor -> F_S
 
-Decisions:
-
-- **Differential IK.**  Drake's DifferentialInverseKinematicsIntegrator
-  tracks the tool-centre point E (the Tool's ``frame_E``, not the flange):
-  each tick it solves the QP of DoDifferentialInverseKinematics for the
-  joint velocity that moves E by the pose difference to X_WD in one tick,
-  scaled down (direction kept) where a joint speed or position limit binds,
-  and integrates it open loop (its own state, not the measured q, so the
-  servo's tracking error does not feed back into the IK).  It needs no
-  V_WD: at 1 kHz the pose stream carries it (V_WD dt equals the pose
-  increment to O(dt^2)), so the CDMP's V_WD is not an input.  Joint
-  *acceleration* limits are not used: the integrator leaves the robot
-  context's velocities at zero, so they would act as |v| <= a dt.
-- **Inner loop.**  InverseDynamicsController on a controller plant of its
-  own (arm and the same tool: its mass and inertia are in the model), tau =
-  M(q) (Kp (q_d - q) - Kd v) + C(q, v) v - tau_g(q), saturated at the
-  effort limits.  With the model exact, every joint obeys e'' + Kd e' + Kp
-  e = 0 and q/q_d = wn^2 / (s + wn)^2: critically damped, Kp = wn^2, Kd =
-  2 wn.  The design number ``bandwidth_hz`` is that transfer function's
-  -3 dB frequency, wn = 2 pi f / sqrt(sqrt(2) - 1) (20 Hz -> wn = 195
-  rad/s, 10-90 % rise time 3.36 / wn = 17 ms).  UR's own servo is not
-  published: the CB3 real-time interface runs at 125 Hz (e-Series 500 Hz)
-  and ``servoj`` smooths the command with a 0.03-0.2 s look-ahead (URScript
-  manual), so 10-20 Hz is the upper end of what such an arm follows; 20 Hz
-  is taken because the Cartesian stiffness scales with wn^2.  No velocity
-  feed-forward: the impulse response wn^2 t e^(-wn t) is non-negative, so
-  q never overshoots q_d (a joint-limited q_d stays a limit for q); the
-  price is a lag of 2 / wn (10 ms) on ramps.  No integral action: static
-  stiffness stays finite and measurable instead of growing without bound.
-- **Drive inertia.**  The URDF has link inertias only; UR's harmonic drives
-  add the rotor inertia times the gear ratio squared.  Without it the wrist
-  links (5.6e-4 kg m^2 about wrist 3) make the operational-space inertia at
-  E tiny (0.3 kg) and an inverse-dynamics loop soft there (7e3 N/m at
-  15 Hz).  ``UR10_REFLECTED_INERTIA`` is an order-of-magnitude estimate,
-  not an identified value: motors sized for the rated joint torques (330,
-  150, 54 N m) through ~100:1 drives have rotor inertias of ~1e-4, 5e-5 and
-  2e-5 kg m^2, i.e. ~1, 0.5 and 0.2 kg m^2 reflected.  make_stiff_arm sets
-  it as the actuators' default rotor inertia (gear ratio 1) on the
-  simulated plant and on the controller plant alike, so the loop stays
-  exact; replace it with identified values when available.
-- **Apparent stiffness.**  A force f at E moves it, statically, by
-  J M^-1 J^T f / Kp (J: E's translational Jacobian; M includes the drive
-  inertia): the stiffness is Kp times the operational-space inertia.
-  :func:`tcp_compliance` computes it.  With the peg at q_home: 1.9e5,
-  1.4e5 and 1.5e5 N/m along world x, y, z (0.10-0.14 mm for 20 N).
-- **Limits.**  q_d keeps within the IK's joint limits exactly (a QP
-  constraint) and q follows without overshoot while no torque saturates.
-  A step of the desired pose at full joint speed saturates the torques (the
-  reference's slope jumps) and q then overshoots q_d by up to ~8 mrad:
-  give the IK limits that margin inside the arm's, or a lower
-  ``velocity_limit_fraction`` (0.1 stays unsaturated).  The CDMP's smooth
-  references do not come near this.
+The decisions where the paper is silent: ``docs/method.md``, section
+"Decisions where the paper is silent", the stiff arm.
 """
 
 from __future__ import annotations

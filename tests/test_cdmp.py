@@ -120,7 +120,7 @@ def test_switch_maps_the_phase_by_eq_12(dmp):
     for _ in range(1700):
         x = dmp.step(x, 1.0, DT)
     y = dmp.switch_direction(x)
-    # METHOD.md slip 1: s * s_bar = exp(-alpha_s), with the phase constant.
+    # docs/method.md, slip 1: s * s_bar = exp(-alpha_s), with the phase constant.
     assert x[IDX.s] * y[IDX.s] == pytest.approx(math.exp(-dmp.gains.alpha_s), rel=1e-15)
     np.testing.assert_array_equal(y[IDX.z], -x[IDX.z])
     np.testing.assert_array_equal(y[IDX.eta], -x[IDX.eta])

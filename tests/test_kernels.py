@@ -26,7 +26,7 @@ def test_forcing_vector_carries_the_phase_factor():
 def test_profile_kernels_encode_constant_one():
     dut = PhaseKernels.evenly_in_time(20, alpha_s=2.0)
     s = np.linspace(np.exp(-2.0), 1.0, 200)
-    # METHOD.md slip 2: without the factor s, w_nu = 1 gives nu(s) = 1.
+    # docs/method.md, slip 2: without the factor s, w_nu = 1 gives nu(s) = 1.
     np.testing.assert_allclose(dut.profile_matrix(s) @ np.ones(20), 1.0, atol=1e-14)
 
 

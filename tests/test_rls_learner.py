@@ -3,7 +3,7 @@
 The harness replaces robot and operator by an ideal operator who holds the
 tool exactly on the target path at the current progress, so the
 displacement of eq (21) is d = target(progress) - desired pose.  That
-isolates the learner's own loop (METHOD.md: the weights act on the pose
+isolates the learner's own loop (docs/method.md: the weights act on the pose
 through the transformation system's lag).
 """
 
@@ -142,7 +142,7 @@ def test_learning_converges_to_the_target(dmp, refined):
 
 
 def test_the_papers_regressor_diverges_where_the_filtered_one_converges(dmp, refined):
-    """Eq (25) with x(s) ignores the transformation system's lag (METHOD.md):
+    """Eq (25) with x(s) ignores the transformation system's lag (docs/method.md):
     at kappa = 1 the first pass is good (1.2 mm) and the next ones undo it
     (measured 15.5 mm after the three passes); the filtered regressor
     converges (1.51 mm)."""
