@@ -37,6 +37,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
+from kinrefine.diagrams.scenario_registry import SCENARIO_NAMES
+from kinrefine.diagrams.scenario_registry import SCENARIOS as REGISTERED
+
 # Each command imports what it runs inside its own function, on purpose:
 # Drake, numba and matplotlib take seconds to load, and a command loads only
 # the modules it needs.
@@ -178,16 +181,6 @@ def command_rollout(args) -> int:
     return 0
 
 
-SCENARIO_NAMES = (
-    "point",
-    "panda-pih",
-    "panda-grinding",
-    "ur10-assembly",
-    "dual-lwr-poles",
-)
-"""Built-in scenarios of ``kinrefine simulate NAME``."""
-
-
 def command_simulate(args) -> int:
     from kinrefine.diagrams.point_refinement import PointScenario
 
@@ -308,26 +301,9 @@ def _simulate_point(scenario, args) -> int:
 
 
 ROBOT_SCENARIOS = {
-    "panda-pih": (
-        "kinrefine.diagrams.panda_refinement",
-        "PandaPihScenario",
-        "run_panda_pih",
-    ),
-    "panda-grinding": (
-        "kinrefine.diagrams.panda_grinding",
-        "PandaGrindingScenario",
-        "run_panda_grinding",
-    ),
-    "ur10-assembly": (
-        "kinrefine.diagrams.ur10_assembly",
-        "Ur10AssemblyScenario",
-        "run_ur10_assembly",
-    ),
-    "dual-lwr-poles": (
-        "kinrefine.diagrams.dual_lwr",
-        "DualLwrPolesScenario",
-        "run_dual_lwr_poles",
-    ),
+    entry.name: (entry.module, entry.class_name, entry.runner_name)
+    for entry in REGISTERED
+    if entry.robot
 }
 """The robot scenarios (Section IV), run from their scenario dataclass (a
 scenario file's, or the default), with ``--replay``: kind -> (module,

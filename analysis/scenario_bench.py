@@ -65,6 +65,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from kinrefine.diagrams import dual_lwr, panda_grinding, panda_refinement, ur10_assembly
+from kinrefine.diagrams.scenario_registry import ROBOT_SCENARIO_NAMES
 from kinrefine.diagrams.station_run import run_autonomously
 from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.systems import station_backend
@@ -92,8 +93,9 @@ FLOOR_KP = 400.0
 TARGET_REALTIME_FACTOR = 5.0
 """Issue 4's target for the Panda scenarios."""
 
-SCENARIOS = ("panda-pih", "panda-grinding", "ur10-assembly", "dual-lwr-poles")
-"""The robot scenarios of the table, in the order of the report."""
+SCENARIOS = ROBOT_SCENARIO_NAMES
+"""The robot scenarios of the table, in the order of the report (the
+registry's)."""
 
 
 @dataclass
@@ -331,18 +333,21 @@ def _dual_lwr_poles() -> ScenarioBench:
     )
 
 
+BENCH_ROWS = {
+    "panda-pih": lambda: _panda_pih()[0],
+    "panda-grinding": _panda_grinding,
+    "ur10-assembly": _ur10_assembly,
+    "dual-lwr-poles": _dual_lwr_poles,
+}
+"""Robot scenario -> the maker of its :class:`ScenarioBench` row."""
+
+
 def scenario_benches(names=SCENARIOS) -> dict:
     """:class:`ScenarioBench` of each scenario in ``names``."""
-    makers = {
-        "panda-pih": lambda: _panda_pih()[0],
-        "panda-grinding": _panda_grinding,
-        "ur10-assembly": _ur10_assembly,
-        "dual-lwr-poles": _dual_lwr_poles,
-    }
-    unknown = [name for name in names if name not in makers]
+    unknown = [name for name in names if name not in BENCH_ROWS]
     if unknown:
         raise ValueError(f"no benchmark for {unknown}; the scenarios: {SCENARIOS}")
-    return {name: makers[name]() for name in names}
+    return {name: BENCH_ROWS[name]() for name in names}
 
 
 def _time(advance) -> tuple[float, float]:
@@ -620,6 +625,7 @@ def panda_realtime_factors(
 
 
 __all__ = [
+    "BENCH_ROWS",
     "SCENARIOS",
     "FloorScene",
     "ScenarioBench",

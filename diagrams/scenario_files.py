@@ -31,7 +31,8 @@ Tuples: ``yaml_load_typed`` has no tuple type, so a field annotated
 ``tuple`` whose default is a tuple of numbers, as ``ImpedanceGains``'s) is
 read as a YAML list of numbers and handed back to the dataclass as a tuple.
 
-A new kind of scenario is one more entry in :data:`SCENARIO_KINDS`; the
+A new kind of scenario is one more entry in
+:data:`~kinrefine.diagrams.scenario_registry.SCENARIOS`; the
 validation helpers (:func:`check_number`, :func:`check_passes`, ...) give
 its dataclass messages that start with the field's name.
 :func:`~kinrefine.diagrams.scenario_comments.write_shipped_scenario`
@@ -57,14 +58,11 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 
+from kinrefine.diagrams.scenario_registry import SCENARIOS
 from kinrefine.models.files import atomic_write_text
 
 SCENARIO_KINDS = {
-    "point": "kinrefine.diagrams.point_refinement:PointScenario",
-    "panda-pih": "kinrefine.diagrams.panda_refinement:PandaPihScenario",
-    "panda-grinding": "kinrefine.diagrams.panda_grinding:PandaGrindingScenario",
-    "ur10-assembly": "kinrefine.diagrams.ur10_assembly:Ur10AssemblyScenario",
-    "dual-lwr-poles": "kinrefine.diagrams.dual_lwr:DualLwrPolesScenario",
+    entry.name: f"{entry.module}:{entry.class_name}" for entry in SCENARIOS
 }
 """Scenario kind (top-level key of a file, ``kinrefine simulate`` name) ->
 ``module:dataclass`` of its scenario, imported when a file of that kind is
