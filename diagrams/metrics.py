@@ -68,8 +68,8 @@ def nearest(points, reference):
 
 def path_deviation(p, q, p_ref, q_ref) -> PathDeviation:
     """Deviation of the poses (p, q) from the densely sampled path (p_ref, q_ref)."""
-    distance, nearest = cKDTree(p_ref).query(p)
-    angle = rotation_angle_between(q, q_ref[nearest])
+    distance, index = nearest(p, p_ref)
+    angle = rotation_angle_between(q, q_ref[index])
     return PathDeviation(
         position_max=float(distance.max()), orientation_max=float(angle.max())
     )
