@@ -37,6 +37,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
+from kinrefine.diagrams.scenario_registry import SCENARIO_NAMES
+from kinrefine.diagrams.scenario_registry import SCENARIOS as REGISTERED
+
+# Each command imports what it runs inside its own function, on purpose:
+# Drake, numba and matplotlib take seconds to load, and a command loads only
+# the modules it needs.
+
 DEMO_SCHEDULE = "0:1,3:0,4:-1,6:1.5"
 """The demo's nu(t): forward to 60 %, stop 1 s, back to 20 %, on to the end."""
 DEMO_DURATION = 10.0
@@ -138,12 +145,12 @@ def command_demo(args) -> int:
 
 def _demo_into(out: Path, args):
     """Write the demo's files into ``out``: (summary, written, what to report)."""
-    from kinrefine.analysis.metrics import path_deviation, reproduction_error
+    from kinrefine.diagrams.metrics import path_deviation, reproduction_error
     from kinrefine.models.demonstrations import (
         peg_in_hole_approach,
         write_demonstration_csv,
     )
-    from kinrefine.systems.files import atomic_write_text
+    from kinrefine.models.files import atomic_write_text
     from kinrefine.systems.policy_file import save_policy
     from kinrefine.systems.schedules import PiecewiseConstantNu
 
@@ -179,7 +186,7 @@ def _demo_into(out: Path, args):
 
 
 def command_fit(args) -> int:
-    from kinrefine.analysis.metrics import reproduction_error
+    from kinrefine.diagrams.metrics import reproduction_error
     from kinrefine.models.demonstrations import read_demonstration_csv
     from kinrefine.systems.output_folder import check_not_an_input, check_output_file
     from kinrefine.systems.policy_file import save_policy
@@ -220,28 +227,6 @@ def command_rollout(args) -> int:
     for path in written:
         print(f"wrote {staged.final(path)}")
     return 0
-
-
-BATCH_REPLAYS = (
-    ("clock phase", 0.0, "clock"),
-    ("clock phase, +/-100 ms jitter", 0.1, "clock"),
-    ("phase projected from the pose", 0.0, "projection"),
-)
-"""How the batch baseline is replayed (label, phase jitter [s], phase source
-of :func:`~kinrefine.systems.batch_regression.batch_refinement`): with the
-CDMP's own phase (an implementation inside the controller), with the
-timing errors of a learning process outside it, and with the phase
-recovered from the guided pose (what the paper says ref [16] must do)."""
-
-
-SCENARIO_NAMES = (
-    "point",
-    "panda-pih",
-    "panda-grinding",
-    "ur10-assembly",
-    "dual-lwr-poles",
-)
-"""Built-in scenarios of ``kinrefine simulate NAME``."""
 
 
 def command_simulate(args) -> int:
@@ -339,22 +324,6 @@ def _with_overrides(scenario, args):
     return dataclasses.replace(scenario, **changes)
 
 
-def point_batch_baselines(result) -> dict:
-    """The batch baseline replayed each way of :data:`BATCH_REPLAYS` on a
-    point session: {label: refined policy}; each one's error to the target
-    goes into ``result.metrics["batch_baseline"][label]``."""
-    from kinrefine.diagrams.point_refinement import batch_baseline, policy_error
-
-    batch = {}
-    result.metrics["batch_baseline"] = {}
-    for label, jitter, source in BATCH_REPLAYS:
-        batch[label] = batch_baseline(result, jitter, source)
-        result.metrics["batch_baseline"][label] = policy_error(
-            batch[label], result.target
-        )
-    return batch
-
-
 def _simulate_point(scenario, args, out: Path) -> list:
     """Run the point scenario; write its files into ``out``; the paths."""
     from kinrefine.analysis.progress import ProgressReporter
@@ -366,6 +335,7 @@ def _simulate_point(scenario, args, out: Path) -> list:
         plot_speed_profile,
     )
     from kinrefine.diagrams.point_refinement import (
+        point_batch_baselines,
         run_point_refinement,
         write_metrics,
     )
@@ -421,26 +391,9 @@ DEFAULT_REPLAY_FPS = 15.0
 
 
 ROBOT_SCENARIOS = {
-    "panda-pih": (
-        "kinrefine.diagrams.panda_refinement",
-        "PandaPihScenario",
-        "run_panda_pih",
-    ),
-    "panda-grinding": (
-        "kinrefine.diagrams.panda_grinding",
-        "PandaGrindingScenario",
-        "run_panda_grinding",
-    ),
-    "ur10-assembly": (
-        "kinrefine.diagrams.ur10_assembly",
-        "Ur10AssemblyScenario",
-        "run_ur10_assembly",
-    ),
-    "dual-lwr-poles": (
-        "kinrefine.diagrams.dual_lwr",
-        "DualLwrPolesScenario",
-        "run_dual_lwr_poles",
-    ),
+    entry.name: (entry.module, entry.class_name, entry.runner_name)
+    for entry in REGISTERED
+    if entry.robot
 }
 """The robot scenarios (Section IV), run from their scenario dataclass (a
 scenario file's, or the default), with ``--replay``: kind -> (module,

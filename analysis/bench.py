@@ -25,57 +25,7 @@ Measured in one run, on the same demonstration and kernel count:
   Cython step with RK4 for position), when the optional ``bench`` extra is
   installed; without it the report says so and gives ours alone.
 
-The learning stack (:func:`build_learning_stack`) is every system that runs
-at each tick while the operator refines the policy, with the robot and the
-operator replaced by constant sources (no plant, no logger)::
-
-    BidirectionalCdmp --V_WD_nominal, A_WD_nominal, direction--> FrenetSerretFrame
-    FrenetSerretFrame --t_p, t_r--> PhaseController("wrench") --nu--> CDMP nu
-    constant F_T, CDMP quaternion_WD, CDMP direction --> PhaseController
-    CDMP p_WD + (0, 5 mm, 0), CDMP quaternion_WD (measured tool pose, T)
-      and CDMP p_WD, quaternion_WD (desired pose, D) --> Displacement("d")
-    CDMP kernel_vector, direction; PhaseController nu; Displacement d
-      --> RlsLearner --weights--> CDMP weights
-
-F_T is a constant 10 N push along the Frenet-Serret frame's start tangent
-(:func:`frame_at_path_start`), expressed in the tool frame of the policy's
-start orientation (:func:`push_in_start_tool_frame`); the tool's
-orientation is the desired one, so the push turns with the tool, not with
-the path.  nu starts at 0.9 and falls to about 0.55 as the path turns down
-towards the hole, so the 5000 ticks cover about 70 % of the path
-(``setup.learning_stack.progress_reached`` gives the figure of the run);
-the per-tick cost hardly depends on where on the path the tick is.  The
-tool is the desired pose 5 mm off in world y (an ``Adder`` of p_WD and a
-constant), so d = (0, 5 mm, 0, 0, 0, 0) at every tick and the learner (K_l
-of :func:`displacement_gain` at fraction 0.5) updates the weights at every
-tick, as it does while an operator holds the tool off the path: every tick
-pays for the RLS update and the CDMP's unpacking of the new weights.
-
-``learning_stack_breakdown_us`` times, in a second pass, the stack built up
-system by system, the four diagrams interleaved repeat by repeat so that
-drift of the machine affects them alike (each figure is per tick):
-
-* ``cdmp``: the CDMP alone at a constant nu = 1 (as ``leafsystem_step``);
-* ``cdmp_frame_phase``: the CDMP, the Frenet-Serret frame and the phase
-  controller closing the nu loop (no displacement, no learner);
-* ``stack_learner_idle``: the whole stack with K_l = 0: the displacement and
-  the learner's bookkeeping (inputs, filtered regressor) run, no weight
-  changes;
-* ``stack``: the whole stack as above, re-timed beside the other three (its
-  difference to ``learning_stack_step_us`` shows the run-to-run noise).
-
-Successive differences are the cost of the frame and phase controller, of
-the displacement and the idle learner, and of the learning itself (the RLS
-update of eqs (25)-(26) plus the CDMP's unpacking of changed weights);
-:func:`format_report` prints them.  Differences of noisy medians can come
-out slightly negative where a stage costs little.
-
-Each figure is the median over ``repeats`` runs of a full 5 s rollout
-(diagram construction excluded); timings on a shared machine are noisy, so
-the report gives the ratio of ours to the peer's measured back to back, not
-absolute targets.  Reproduction errors of both libraries on the
-demonstration are reported beside the timings: a faster step is only worth
-having at equal or better accuracy.
+How the learning stack is timed, and the numbers: ``docs/experiments/bench.md``.
 """
 
 from __future__ import annotations
@@ -89,11 +39,33 @@ from dataclasses import asdict
 
 import numpy as np
 
-from kinrefine.analysis.metrics import ReproductionError, reproduction_error
+from kinrefine.analysis.scenario_bench import (
+    DURATION_S,
+    QUICK_DURATION_S,
+    panda_realtime_factors,
+    scenario_realtime_factors,
+)
+from kinrefine.analysis.stability_cli import time_stability_map
+from kinrefine.analysis.tick_breakdown import (
+    format_tick_breakdowns,
+    scenario_tick_breakdowns,
+)
+from kinrefine.diagrams.metrics import ReproductionError, reproduction_error
 from kinrefine.models.demonstrations import Demonstration, peg_in_hole_approach
-from kinrefine.systems.cdmp import CartesianDmp
-from kinrefine.systems.files import atomic_write_text
-from kinrefine.systems.quaternions import rotation_angle_between
+from kinrefine.models.files import atomic_write_text
+from kinrefine.models.quaternions import rotation_angle_between
+from kinrefine.systems import refinement_stack
+from kinrefine.systems.cdmp import IDX, CartesianDmp
+from kinrefine.systems.cdmp_system import BidirectionalCdmp
+from kinrefine.systems.displacements import Displacement
+from kinrefine.systems.frenet_serret import FrenetSerretFrame, frame_at_path_start
+from kinrefine.systems.phase_controller import PhaseController
+from kinrefine.systems.refinement_stack import RefinementStack
+from kinrefine.systems.rls_learner import (
+    RlsLearner,
+    RlsParams,
+    displacement_gain,
+)
 
 DT = 1e-3
 
@@ -170,9 +142,6 @@ def push_in_start_tool_frame(dmp: CartesianDmp) -> np.ndarray:
     from pydrake.common.eigen_geometry import Quaternion
     from pydrake.math import RotationMatrix
 
-    from kinrefine.systems.cdmp import IDX
-    from kinrefine.systems.frenet_serret import frame_at_path_start
-
     q_WT0 = dmp.initial_state()[IDX.q]
     R_WT0 = RotationMatrix(Quaternion(q_WT0 / np.linalg.norm(q_WT0))).matrix()
     t_p = frame_at_path_start(dmp)[:, 0]
@@ -191,16 +160,6 @@ def build_learning_stack(dmp: CartesianDmp, stage: str = "stack"):
     """
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import Adder, ConstantVectorSource
-
-    from kinrefine.systems.cdmp_system import BidirectionalCdmp
-    from kinrefine.systems.displacements import Displacement
-    from kinrefine.systems.frenet_serret import FrenetSerretFrame, frame_at_path_start
-    from kinrefine.systems.phase_controller import PhaseController
-    from kinrefine.systems.rls_learner import (
-        RlsLearner,
-        RlsParams,
-        displacement_gain,
-    )
 
     if stage not in STACK_STAGES:
         raise ValueError(f"stage must be one of {STACK_STAGES}, got {stage!r}")
@@ -271,10 +230,6 @@ def build_fused_learning_stack(dmp: CartesianDmp, backend: str | None = None):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import Adder, ConstantVectorSource
 
-    from kinrefine.systems.frenet_serret import frame_at_path_start
-    from kinrefine.systems.refinement_stack import RefinementStack
-    from kinrefine.systems.rls_learner import RlsParams, displacement_gain
-
     options = {} if backend is None else {"backend": backend}
     builder = DiagramBuilder()
     stack = builder.AddSystem(
@@ -322,9 +277,7 @@ def time_fused_learning_stack_step(
 
 def _default_backend() -> str:
     """The backend a RefinementStack built with backend=None uses here."""
-    from kinrefine.systems.refinement_stack import stack_kernel
-
-    return "python" if stack_kernel is None else "numba"
+    return "python" if refinement_stack.stack_kernel is None else "numba"
 
 
 def time_learning_stack_step(dmp: CartesianDmp, num_steps: int, repeats: int):
@@ -482,23 +435,14 @@ def run_benchmark(
     report["ours"]["learning_stack_breakdown_us"] = time_learning_stack_breakdown(
         dmp, num_steps, repeats
     )
-    from kinrefine.analysis.stability_cli import time_stability_map
 
     report["ours"]["stability_map_30x30_s"] = time_stability_map(30)
-    from kinrefine.analysis.scenario_bench import (
-        DURATION_S,
-        QUICK_DURATION_S,
-        panda_realtime_factors,
-        scenario_realtime_factors,
-    )
-
     report["ours"]["scenario_realtime"] = scenario_realtime_factors(
         QUICK_DURATION_S if quick else DURATION_S, repeats=scenario_repeats
     )
     report["ours"]["panda_realtime"] = panda_realtime_factors(
         repeats=scenario_repeats, compare_python=not quick
     )
-    from kinrefine.analysis.tick_breakdown import scenario_tick_breakdowns
 
     report["ours"]["tick_breakdown"] = (
         scenario_tick_breakdowns(chunks=2, chunk_s=0.1)
@@ -620,7 +564,6 @@ def format_report(report: dict) -> str:
         f"(station / floor wall time {panda['station_over_floor_wall']:.1f}, "
         f"guided {panda['guided_over_floor_wall']:.1f})"
     )
-    from kinrefine.analysis.tick_breakdown import format_tick_breakdowns
 
     lines += format_tick_breakdowns(ours["tick_breakdown"])
     lines.append("  reproduction error on the demonstration (RMS / max):")

@@ -37,24 +37,8 @@ figure                 source                     drawn by
 ``--only`` takes the names of the first column (``stability`` for all the
 stability figures) and runs only the sources they need.
 
-``--quick`` shortens the simulations (a smoke test: 75 s of CPU time, about
-100 s on a busy two-core machine): one pass per scenario at twice the
-operator's speed (point: the last leg of the built-in first pass, forward
-over the whole path; peg-in-hole: the built-in first pass; grinding: the
-first leg of it), no press at the path's ends, an operator who waits at
-most 1 s for the robot at the end of a leg, a 30 s limit on each session,
-a velocity pass for point variant a only, no first-shoe replay in
-grinding, and ``kinrefine stability --quick``.  The figures are the same
-set (less any that ``kinrefine stability`` draws only without
-``--quick``), with shorter sessions behind them; ``figures.json`` records
-each change.
-
-The command line sets ``OPENBLAS_NUM_THREADS=1`` unless the caller set it
-(``kinrefine.cli``): the fits are small least-squares problems that BLAS
-threads only slow down on a busy machine.
-
 Output in ``DIR``: each figure as ``NAME.pdf`` (vector) and ``NAME.png``
-(300 dpi), in the one style of :mod:`kinrefine.analysis.style`;
+(300 dpi), in the one style of :mod:`kinrefine.diagrams.style`;
 ``data/SOURCE/`` with each source's ``metrics.json`` (or
 ``stability.json``), the point sessions' ``scenario.yaml`` and the
 stability command's log; and ``figures.json``:
@@ -72,10 +56,13 @@ stability command's log; and ``figures.json``:
   figures, drawn inside their command) and ``seconds`` (its sources' and
   its own: what regenerating this figure alone costs; figures that share a
   source count it each).
+
+What ``--quick`` shortens, and its time: ``docs/experiments/bench.md``.
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import dataclasses
 import json
@@ -90,8 +77,18 @@ from kinrefine.analysis.progress import (
     format_duration,
     progress_wanted,
 )
-from kinrefine.systems.files import atomic_write_text
+from kinrefine.analysis.refinement_plots import (
+    plot_batch_against_recursive,
+    plot_convergence,
+    plot_speed_profile,
+)
+from kinrefine.analysis.stability_cli import add_stability_parser
+from kinrefine.models.files import atomic_write_text
 from kinrefine.systems.output_folder import staged_output
+
+# Each source imports its scenario module when it is planned or run, on
+# purpose: every ``kinrefine`` command line imports this module (for its
+# parser), and the scenarios' Drake diagrams would add about 2 s to each.
 
 FIGURE_NAMES = (
     "pih_paths",
@@ -261,12 +258,8 @@ def _point_source(variant: str, quick: bool) -> _Source:
         command = f"kinrefine simulate point --variant {variant} --out data/{name}"
 
     def run(state: _Run) -> None:
-        from kinrefine.analysis.refinement_plots import (
-            plot_batch_against_recursive,
-            plot_speed_profile,
-        )
-        from kinrefine.cli import point_batch_baselines
         from kinrefine.diagrams.point_refinement import (
+            point_batch_baselines,
             run_point_refinement,
             write_metrics,
         )
@@ -301,8 +294,6 @@ def _point_source(variant: str, quick: bool) -> _Source:
 
 def _convergence_source() -> _Source:
     def run(state: _Run) -> None:
-        from kinrefine.analysis.refinement_plots import plot_convergence
-
         names = [f"point_{v}" for v in POINT_VARIANTS]
         metrics = {v: state.results[f"point_{v}"] for v in POINT_VARIANTS}
         state.plot("convergence", names, lambda p: plot_convergence(metrics, p))
@@ -388,14 +379,16 @@ def _stability_source(variant: str, quick: bool) -> _Source:
     options = ["--quick"] if quick else []
 
     def run(state: _Run) -> None:
-        from kinrefine.cli import main
-
         folder = state.data_dir(name)
         log = folder / "log.txt"
+        # ``kinrefine stability`` as the command line parses it.
+        parser = argparse.ArgumentParser(prog="kinrefine")
+        add_stability_parser(parser.add_subparsers(dest="command"))
+        args = parser.parse_args(
+            ["stability", "--variant", variant, "--out", str(folder), *options]
+        )
         with open(log, "w") as stream, contextlib.redirect_stdout(stream):
-            code = main(
-                ["stability", "--variant", variant, "--out", str(folder), *options]
-            )
+            code = args.run(args)
         if code != 0:
             raise RuntimeError(
                 f"kinrefine stability --variant {variant} failed ({code}): "

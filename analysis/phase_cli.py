@@ -62,8 +62,8 @@ import numpy as np
 
 from kinrefine.analysis import phase_loop, phase_station
 from kinrefine.analysis.phase_multibody import PhaseMultibodyLoop, compare_with_reduced
-from kinrefine.analysis.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
-from kinrefine.systems.files import atomic_write_bytes
+from kinrefine.diagrams.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
+from kinrefine.models.files import atomic_write_bytes
 from kinrefine.systems.output_folder import staged_output
 from kinrefine.systems.phase_controller import PhaseControllerParams
 

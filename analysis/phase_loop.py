@@ -48,6 +48,7 @@ from kinrefine.analysis.stability_variants import (
     DEMONSTRATION_SPEED,
     PANDA_TASK_INERTIA,
 )
+from kinrefine.models.validation import as_array, finite, positive_finite
 from kinrefine.systems.cdmp import DmpGains
 from kinrefine.systems.phase_controller import (
     PhaseControllerParams,
@@ -55,7 +56,6 @@ from kinrefine.systems.phase_controller import (
     speed_from_projections,
 )
 from kinrefine.systems.stiff_arm import natural_frequency
-from kinrefine.systems.validation import as_array, finite, positive_finite
 
 UPDATE_RATES_HZ = (125.0, 500.0, 1000.0)
 """Update rates of the answer [Hz]: a UR CB3 interface (125), an e-Series

@@ -46,6 +46,7 @@ from kinrefine.analysis.stability_multibody import (
 )
 from kinrefine.models.tools import add_tool
 from kinrefine.models.ur10 import add_ur10
+from kinrefine.models.validation import positive_finite
 from kinrefine.systems.stiff_arm import (
     UR10_REFLECTED_INERTIA,
     critically_damped_gains,
@@ -54,7 +55,6 @@ from kinrefine.systems.stiff_arm import (
     set_reflected_inertia,
     tcp_compliance,
 )
-from kinrefine.systems.validation import positive_finite
 
 
 @TemplateSystem.define("PhaseIntegrator_", T_list=[float, AutoDiffXd])

@@ -50,6 +50,7 @@ from kinrefine.models.environments import (
 )
 from kinrefine.models.tools import add_tool
 from kinrefine.models.ur10 import add_ur10
+from kinrefine.models.validation import positive_finite
 from kinrefine.systems.stiff_arm import (
     UR10_REFLECTED_INERTIA,
     StiffArmParams,
@@ -57,7 +58,6 @@ from kinrefine.systems.stiff_arm import (
     set_reflected_inertia,
     tcp_compliance,
 )
-from kinrefine.systems.validation import positive_finite
 
 STATION_CONTACT_STIFFNESSES = (2e4, 1e5, 1e6)
 """The scenario's ``contact_stiffness`` values of the check [N/m] (each

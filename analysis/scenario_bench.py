@@ -48,135 +48,8 @@ times, i.e. the station's tick in floor ticks, and ``1 / ratio`` is the
 share of the station's tick that the plant (with a C++ controller) costs.
 The 5x verdict compares the station's realtime factor with the target.
 
-:func:`panda_realtime_factors` keeps the ``panda-pih`` station's detail:
-the free-motion window above and a guided window (the session's first
-pass as :func:`~kinrefine.diagrams.panda_refinement.run_panda_pih` starts
-it: the attempt runs on its own until the force guard trips, not timed,
-then the operator takes hold of the tool and the learner gets its gain
-back; the timed ``guided_duration`` s are the operator pushing the tool,
-the peg on the plate, the learner updating), each with the station
-systems' compiled and Python backends
-(:mod:`kinrefine.systems.station_backend`) interleaved, beside the floor.
-
-Measured (``kinrefine bench``, repeats 3, 3 s windows, this 2-core machine,
-lightly loaded; the UR10 with its part on the compliant wrist; figures
-move by ~20 % between runs):
-
-================  ======  ===========  =======  =========  =======  ======  ====
-scenario          tick    station RTF  us/tick  floor RTF  us/tick  ratio   5x
-================  ======  ===========  =======  =========  =======  ======  ====
-panda-pih         1 ms    3.69         271      27.2       36.7     7.4     fail
-panda-grinding    1 ms    2.20         456      12.4       80.8     5.6     fail
-ur10-assembly     1 ms    1.45         690      20.5       48.8     14.1    -
-dual-lwr-poles    0.5 ms  0.48         1046     7.86       63.6     16.4    -
-================  ======  ===========  =======  =========  =======  ======  ====
-
-(RTF: realtime factor, wall, best run; us/tick: CPU; ratio: station /
-floor, wall.)  The ``panda-pih`` detail of the same run: free motion 3.48x,
-287 us/tick (Python backend 1.95x, 512 us/tick), guided 2.79x, 358 us/tick
-(Python backend 1.80x, 556 us/tick), floor 26.7x, 37.4 us/tick.  The
-whole ``kinrefine bench`` took 1 min 40 s; ``--quick`` (0.5 s windows,
-one run) about 15 s, with the same figures within ~10 %.
-
-Where the time goes.  The floors differ by what the plant does, not by
-Python: ``panda-grinding``'s tick costs about twice ``panda-pih``'s
-because its scene is in contact (at the start the drum touches the shoe,
-0.2 N while the floor holds it) where the peg is in free space; the
-contact query and solve make the difference.  ``dual-lwr-poles``'s plant
-has two arms (64 us a tick) and steps twice as often, so its realtime
-factors are lower again.  Everything above the floor is the station's own
-systems, and in the Panda scenarios almost all of it is Python per tick.
-``kinrefine bench`` measures the split itself
-(:mod:`kinrefine.analysis.tick_breakdown`: the exclusive time of every
-Python callback of the station, timed in a second copy of the station
-interleaved with a plain one); the run above, us per tick (wall):
-
-* ``panda-pih`` (free motion): the plain tick 274, the timed one 301
-  (best chunks); on the chunks' mean, 208 in 26.8 callback calls and 96
-  outside them (the plant and
-  SceneGraph, ~37 by the floor; Drake's event dispatch; the loggers; the
-  C++/Python transitions around each call).  By system: the
-  FsImpedanceController 85 (kinematics 43, of which its seven plant calls
-  take ~20 standalone; the law 31: five Evals of the stack's outputs and
-  the compiled law, ~6 standalone; its four output ports 14), the
-  RefinementStack 43 (its compiled tick 18, its ten output ports 2-4
-  each), the WristForceTorqueSensor 31 (its update 28, ~11 of it the
-  plant's reaction-force and body-pose lists converted to Python), the
-  HumanOperator 25 (its wrench is computed twice a tick: the plant reads
-  it before its step, the drive and the learner after it), the
-  AutonomousDrive 18, the PointWrenchApplier 6.  The same callbacks cost
-  1.5-1.7 times their standalone micro timings in the running station
-  (the plant's step between them evicts their data from the caches).
-* ``panda-grinding`` (grinding): the plain tick 463, timed 500; on the
-  mean, 297 in 27 calls and 214 outside (the floor alone is 81: the contact).
-  The same controller, stack, operator, drive and applier as
-  ``panda-pih`` (each 1.2-1.6 times slower in this station, as its
-  contact solve evicts more), no wrist sensor but the
-  :class:`~kinrefine.systems.contact_pressing.ContactForceOnBody` (33,
-  two calls a tick: the plant's step changes the contact results between
-  the drive's guard and the learner's offset), the
-  :class:`~kinrefine.systems.contact_pressing.PressingOffset` (19) and a
-  Multiplexer.
-* ``ur10-assembly`` (1 ms): the stiff arm is C++ but for its two pose
-  adapters and the sensor, yet it adds to the floor the
-  DifferentialInverseKinematicsIntegrator's QP at every tick (~50 us of
-  CPU alone, measured with a constant pose command) and a second
-  InverseDynamicsController on the controller plant; the rest is Python:
-  the pose adapters (three RigidTransforms a tick), the wrist sensor, the
-  wrench at the TCP and the TCP velocity, the contact force, the stack,
-  the operator, the drive and the applier (a cProfile of 1 s: the
-  simulator's own C++ 52 %, port Evals 10 %, the pose adapters, sensor and
-  wrench transform ~12 %).
-* ``dual-lwr-poles`` (0.5 ms, two arms): per tick two
-  FsImpedanceControllers, the cooperative maps
-  (:mod:`kinrefine.systems.dual_arm`: AbsoluteRelativePose,
-  ArmDesiredMotion, RelativeImpedance, each pose's second-order jet in
-  pure Python; their quaternion helpers take ~16 % of a cProfile's self
-  time), the relative BidirectionalCdmp (the Python CDMP step at 2 kHz,
-  ~5 %), the stack, the operator and sixteen loggers; port Evals ~50 %
-  cumulative.
-
-The 5x target (<= 200 us per 1 ms tick) is not reached, and this design
-cannot reach it: of the ~190 us its callbacks take in ``panda-pih``, the
-work proper (the plant calls ~20 us, the compiled kernels ~30) is about a
-quarter; the rest is the cost of a Python callback (a trivial output
-callback and its Eval ~2.5 us in a micro benchmark, 2-5 us each in the
-station, 27 a tick), of the port Evals from Python (~0.7 us each) and of
-numpy and pybind at each system's boundary.  Three measurements bound
-what rearranging the systems can give:
-
-* serving the learning stack's seven state-slice outputs from state
-  groups of their own (DeclareStateOutputPort) removed seven callbacks and
-  saved nothing measurable (257.2 against 257.3 us/tick, interleaved 0.4 s
-  chunks, best of 8, trajectories identical): the tick's seven group
-  copies cost what the callbacks did;
-* the eleven loggers cost ~40 us a tick (all of them against none: 276
-  against 236, best of 24 interleaved 0.1 s chunks), but only through the
-  Python outputs they read after each update (nu, cdmp_state, d and the
-  operator's leg alone, read by nothing else, ~22 us); gathering the ten
-  Python-side signals in one logger through one concatenating system
-  saved nothing (269.7 against 271.5);
-* the plant, the controller and the stack alone (F_T from a constant
-  source, eight loggers) take 161 us/tick against the full station's 280
-  (best of 16 interleaved 0.3 s chunks): the operator, drive, sensor,
-  applier and their loggers cost ~120 us, of which their compiled
-  arithmetic and the plant's list conversions keep some tens of us in any
-  design.
-
-So 200 us needs fewer Python systems, not cheaper ones.  The learning
-stack shows what that buys: the same CDMP, frame, phase, displacement and
-RLS as five modular systems cost ~220 us a tick and as the one fused
-:class:`~kinrefine.systems.refinement_stack.RefinementStack` 21 (``kinrefine
-bench``, (c)).  The station would need the same for the controller,
-operator, drive, sensor and applier: one Python system for the whole
-station, which the bounds above put near 150 us for ``panda-pih`` in free
-motion (5x with a little margin) and, roughly, 200-250 for
-``panda-grinding`` (its contact floor alone is 81, and its contact force
-would still be converted twice a tick): short of the target again.  It
-is not built: it would be a second implementation of six systems'
-composition beside the modular ones (the operator's leg machinery alone
-is some 1400 lines), kept in step by test as the fused learning stack is,
-for a target it would meet in one of the two Panda scenarios.
+The measured table, where the time goes and what was tried:
+``docs/experiments/bench.md``.
 """
 
 from __future__ import annotations
@@ -190,6 +63,19 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
+
+from kinrefine.diagrams import dual_lwr, panda_grinding, panda_refinement, ur10_assembly
+from kinrefine.diagrams.scenario_registry import ROBOT_SCENARIO_NAMES
+from kinrefine.diagrams.station_run import run_autonomously
+from kinrefine.models.demonstrations import peg_in_hole_approach
+from kinrefine.systems import station_backend
+from kinrefine.systems.cdmp import CartesianDmp
+from kinrefine.systems.station_backend import default_backend
+from kinrefine.systems.stiff_arm import (
+    StiffArmParams,
+    make_controller_plant,
+    set_reflected_inertia,
+)
 
 DURATION_S = 3.0
 """Simulated seconds of each station window and its floor."""
@@ -207,8 +93,9 @@ FLOOR_KP = 400.0
 TARGET_REALTIME_FACTOR = 5.0
 """Issue 4's target for the Panda scenarios."""
 
-SCENARIOS = ("panda-pih", "panda-grinding", "ur10-assembly", "dual-lwr-poles")
-"""The robot scenarios of the table, in the order of the report."""
+SCENARIOS = ROBOT_SCENARIO_NAMES
+"""The robot scenarios of the table, in the order of the report (the
+registry's)."""
 
 
 @dataclass
@@ -300,121 +187,90 @@ def _executing(run) -> None:
 
 def _panda_pih() -> tuple[ScenarioBench, Callable[[str | None], TimedWindow]]:
     """The ``panda-pih`` row and the start of its guided pass."""
-    from kinrefine.diagrams.panda_refinement import (
-        AUTONOMOUS_SETTLE_S,
-        TIME_STEP,
-        PandaPihScenario,
-        _start,
-        add_pih_scene,
-        make_panda_station,
-    )
-    from kinrefine.diagrams.station_run import run_autonomously
-    from kinrefine.models.demonstrations import peg_in_hole_approach
-    from kinrefine.systems.cdmp import CartesianDmp
-    from kinrefine.systems.station_backend import station_backend
-
-    scenario = PandaPihScenario()
+    scenario = panda_refinement.PandaPihScenario()
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
 
     def build(backend):
-        with station_backend(backend):
-            station = make_panda_station(dmp, scenario)
-        return station, _start(station)
+        with station_backend.station_backend(backend):
+            station = panda_refinement.make_panda_station(dmp, scenario)
+        return station, panda_refinement.start_run(station)
 
     def free(backend):
         _, run = build(backend)
         _executing(run)
-        return _station_window(run, TIME_STEP)
+        return _station_window(run, panda_refinement.TIME_STEP)
 
     def guided(backend):
         # As run_panda_pih starts its first pass; the attempt is not timed.
         station, run = build(backend)
         q0 = station.plant.GetPositions(station.plant.GetMyContextFromRoot(run.root))
         attempt = run_autonomously(
-            run, 1.5 * dmp.tau, chunk=0.02, settle_s=AUTONOMOUS_SETTLE_S
+            run,
+            1.5 * dmp.tau,
+            chunk=0.02,
+            settle_s=panda_refinement.AUTONOMOUS_SETTLE_S,
         )
         if not attempt["tripped"]:
             raise RuntimeError("the attempt did not trip: no guided pass to time")
         station.stack.SetGain(run.stack_context, station.K_l)
         station.operator.TakeHold(run.operator_context, run.progress())
-        return TimedWindow(run.simulator, run.time, q0, TIME_STEP, lambda: None)
+        return TimedWindow(
+            run.simulator, run.time, q0, panda_refinement.TIME_STEP, lambda: None
+        )
 
     row = ScenarioBench(
         window="free motion: the policy executed on its own from its start "
         "(nu_cmd = 1, K_l = 0), the peg above the plate (it reaches it at "
         "4.4 s)",
         start=free,
-        add_scene=lambda builder: add_pih_scene(builder, scenario, dmp)["plant"],
+        add_scene=lambda builder: panda_refinement.add_pih_scene(
+            builder, scenario, dmp
+        )["plant"],
         target_realtime_factor=TARGET_REALTIME_FACTOR,
     )
     return row, guided
 
 
 def _panda_grinding() -> ScenarioBench:
-    from kinrefine.diagrams.panda_grinding import (
-        TIME_STEP,
-        PandaGrindingScenario,
-        _start,
-        add_grinding_scene,
-        fit_policy,
-        make_grinding_station,
-    )
-    from kinrefine.systems.station_backend import station_backend
-
-    scenario = PandaGrindingScenario()
-    dmp = fit_policy(scenario)
+    scenario = panda_grinding.PandaGrindingScenario()
+    dmp = panda_grinding.fit_policy(scenario)
 
     def start(backend):
         # The session's initial replay: the first shoe's policy on the second.
-        with station_backend(backend):
-            station = make_grinding_station(
+        with station_backend.station_backend(backend):
+            station = panda_grinding.make_grinding_station(
                 dmp, scenario, shoe_variant="second", with_operator=False
             )
-        run = _start(station, operator_holds=False)
+        run = panda_grinding.start_run(station, operator_holds=False)
         _executing(run)
-        return _station_window(run, TIME_STEP)
+        return _station_window(run, panda_grinding.TIME_STEP)
 
     return ScenarioBench(
         window="grinding: the policy executed on its own from its start "
         "(nu_cmd = 1, K_l = 0), the drum pressing the second shoe from the "
         "first instant (the session's initial replay)",
         start=start,
-        add_scene=lambda builder: add_grinding_scene(builder, scenario, "second")[
-            "plant"
-        ],
+        add_scene=lambda builder: panda_grinding.add_grinding_scene(
+            builder, scenario, "second"
+        )["plant"],
         target_realtime_factor=TARGET_REALTIME_FACTOR,
     )
 
 
 def _ur10_assembly() -> ScenarioBench:
-    from kinrefine.diagrams.ur10_assembly import (
-        TIME_STEP,
-        Ur10AssemblyScenario,
-        _start,
-        add_ur10_scene,
-        fit_policy,
-        make_ur10_station,
-    )
-    from kinrefine.systems.station_backend import station_backend
-    from kinrefine.systems.stiff_arm import (
-        StiffArmParams,
-        make_controller_plant,
-        set_reflected_inertia,
-    )
-
-    scenario = Ur10AssemblyScenario()
-    dmp = fit_policy(scenario)
+    scenario = ur10_assembly.Ur10AssemblyScenario()
+    dmp = ur10_assembly.fit_policy(scenario)
 
     def start(backend):
-        with station_backend(backend):
-            station = make_ur10_station(dmp, scenario)
-        run = _start(station)
+        with station_backend.station_backend(backend):
+            station = ur10_assembly.make_ur10_station(dmp, scenario)
+        run = ur10_assembly.start_run(station)
         _executing(run)
-        return _station_window(run, TIME_STEP)
+        return _station_window(run, ur10_assembly.TIME_STEP)
 
     def add_scene(builder):
-        scene = add_ur10_scene(builder, scenario)
+        scene = ur10_assembly.add_ur10_scene(builder, scenario)
         plant, robot = scene["plant"], scene["robot"]
         # The station's stiff arm gives the plant's actuators the drives'
         # reflected inertia (make_stiff_arm): the same plant needs it too.
@@ -438,21 +294,13 @@ def _ur10_assembly() -> ScenarioBench:
 
 
 def _dual_lwr_poles() -> ScenarioBench:
-    from kinrefine.diagrams.dual_lwr import (
-        DualLwrPolesScenario,
-        add_dual_lwr_scene,
-        make_poles_station,
-        poles_station_scenario,
-    )
-    from kinrefine.systems.station_backend import station_backend
-
-    scenario = DualLwrPolesScenario()
-    station_scenario = poles_station_scenario(scenario)
+    scenario = dual_lwr.DualLwrPolesScenario()
+    station_scenario = dual_lwr.poles_station_scenario(scenario)
 
     def start(backend):
         # The station as run_dual_lwr_poles builds it: the session's learner.
-        with station_backend(backend):
-            station = make_poles_station(scenario, scenario.passes).station
+        with station_backend.station_backend(backend):
+            station = dual_lwr.make_poles_station(scenario, scenario.passes).station
         simulator = Simulator(station.diagram)
         root = simulator.get_mutable_context()
         station.plant.SetPositions(
@@ -479,24 +327,27 @@ def _dual_lwr_poles() -> ScenarioBench:
         "displacement, eq 23; nothing moves it without a hand), the learner "
         "on, no contact; plant and controllers at 0.5 ms",
         start=start,
-        add_scene=lambda builder: add_dual_lwr_scene(builder, station_scenario)[
-            "plant"
-        ],
+        add_scene=lambda builder: dual_lwr.add_dual_lwr_scene(
+            builder, station_scenario
+        )["plant"],
     )
+
+
+BENCH_ROWS = {
+    "panda-pih": lambda: _panda_pih()[0],
+    "panda-grinding": _panda_grinding,
+    "ur10-assembly": _ur10_assembly,
+    "dual-lwr-poles": _dual_lwr_poles,
+}
+"""Robot scenario -> the maker of its :class:`ScenarioBench` row."""
 
 
 def scenario_benches(names=SCENARIOS) -> dict:
     """:class:`ScenarioBench` of each scenario in ``names``."""
-    makers = {
-        "panda-pih": lambda: _panda_pih()[0],
-        "panda-grinding": _panda_grinding,
-        "ur10-assembly": _ur10_assembly,
-        "dual-lwr-poles": _dual_lwr_poles,
-    }
-    unknown = [name for name in names if name not in makers]
+    unknown = [name for name in names if name not in BENCH_ROWS]
     if unknown:
         raise ValueError(f"no benchmark for {unknown}; the scenarios: {SCENARIOS}")
-    return {name: makers[name]() for name in names}
+    return {name: BENCH_ROWS[name]() for name in names}
 
 
 def _time(advance) -> tuple[float, float]:
@@ -637,10 +488,8 @@ def _figures(duration, wall, cpu, time_step) -> dict:
     }
 
 
-def _warm_up_kernels():
+def warm_up_kernels():
     """Load (or compile) the station kernels outside any timed window."""
-    from kinrefine.systems import station_backend
-
     kernels = station_backend.kernels()
     if kernels is not None:
         kernels.warm_up()
@@ -661,9 +510,7 @@ def scenario_realtime_factors(
     compares the station's realtime factor (wall, best run) with the
     target where the scenario has one, else None.
     """
-    from kinrefine.systems.station_backend import default_backend
-
-    _warm_up_kernels()
+    warm_up_kernels()
     benches = scenario_benches(names)
     best = {name: {"station": None, "floor": None} for name in benches}
     time_steps, drifts = {}, {name: 0.0 for name in benches}
@@ -728,9 +575,7 @@ def panda_realtime_factors(
     station systems' Python backend, interleaved with the compiled ones
     (the same machine state for both).
     """
-    from kinrefine.systems import station_backend
-
-    kernels = _warm_up_kernels()
+    kernels = warm_up_kernels()
     row, guided = _panda_pih()
     backends = [station_backend.default_backend()]
     if compare_python and backends[0] != "python":
@@ -780,6 +625,7 @@ def panda_realtime_factors(
 
 
 __all__ = [
+    "BENCH_ROWS",
     "SCENARIOS",
     "FloorScene",
     "ScenarioBench",

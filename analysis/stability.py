@@ -36,121 +36,7 @@ draws it inside the unit circle, and the loop is stable on 0 < K_l < K_l*.
 Drake diagram of the same loop gives it from the AutoDiffXd Jacobian of its
 periodic update (:func:`critical_gain_drake`).
 
-Closed forms
-------------
-Write mu = rho K_l k_eff / (alpha_z beta_z): the fraction of the force's
-displacement F / k_eff that one update adds to the forcing offset.
-
-(a) *Quasi-static, first order (Jury).*  If the CDMP and the arm followed a
-    forcing change within one tick, p = f / (alpha_z beta_z) and F = -k_eff p,
-    the loop would be f_{k+1} = (1 - mu) f_k, stable iff 0 < mu < 2:
-    K_qs = 2 alpha_z beta_z / (rho k_eff) (:func:`critical_gain_quasi_static`).
-    That is not the regime: the CDMP is the *slowest* element of the loop,
-    and K_qs overestimates K_l* by about 1 / (w_c T) (216-233 times on
-    1e2-1e6 N/m).
-
-(b) *Routh-Hurwitz, continuous time.*  The learner is the integrator
-    f' = -(rho K_l k_eff / T) p (f_{k+1} - f_k ~ T f'), the CDMP the
-    second-order lag, the arm static (F = -k_eff p) and undelayed
-    (:func:`dominant_model` is this loop sampled).  Characteristic polynomial
-    s^3 + alpha_z w s^2 + alpha_z beta_z w^2 s + (mu / T) alpha_z beta_z w^2.
-    Routh's array: all coefficients positive and
-    alpha_z w * alpha_z beta_z w^2 > (mu / T) alpha_z beta_z w^2, so
-    mu < alpha_z w T, i.e.
-
-        K_RH = alpha_z^2 beta_z |nu| T / (tau rho k_eff)
-             = 2 alpha_z beta_z w_c T / (rho k_eff)      (critically damped)
-
-    (:func:`critical_gain_routh`).  At the bound the roots are
-    +-j w_c and -2 w_c: the loop oscillates at the CDMP's natural frequency.
-
-(c) *Jury, discrete time.*  The same three-state loop sampled: the CDMP's
-    ZOH equivalent (1 / alpha_z beta_z)(b1 z + b2) / (z^2 + e1 z + e0), the
-    learner 1 / (z - 1), F = -k_eff p_k:
-
-        P(z) = (z - 1)(z^2 + e1 z + e0) + mu (b1 z + b2)
-             = z^3 + c2 z^2 + c1 z + c0,
-        c2 = e1 - 1,  c1 = e0 - e1 + mu b1,  c0 = mu b2 - e0.
-
-    Jury's conditions for a monic cubic are P(1) = mu (b1 + b2) > 0,
-    -P(-1) > 0, |c0| < 1 and |1 - c0^2| > |c1 - c0 c2|.  The last binds (a
-    complex pair leaves the unit circle); its equality is the quadratic
-
-        b2^2 mu^2 + [b1 + (1 - e1 - 2 e0) b2] mu + (e0 - 1)(1 + e1 + e0) = 0,
-
-    whose positive root mu_J gives K_J = alpha_z beta_z mu_J / (rho k_eff)
-    (:func:`critical_gain_jury`).  Critically damped: a = exp(-w_c T),
-    e1 = -2a, e0 = a^2, b1 = 1 - a (1 + w_c T), b2 = a (a - 1 + w_c T), and
-    the constant term is (a - 1)^3 (a + 1).  K_J = K_RH (1 - O(w_c T)):
-    sampling costs one tick of lag (half for the integrator, half for the
-    hold), no more.
-
-(d) *Delay-corrected.*  The full model adds lags that the three-state loop
-    leaves out.  At the crossing frequency (~w_c) each acts as a delay; with
-    the total D, the phase condition of the loop mu / (sT) w_c^2 / (s +
-    w_c)^2 e^(-sD) is 2 atan(w / w_c) + w D = pi / 2 and the magnitude
-    condition mu / T = w (1 + w^2 / w_c^2).  Expanding in eps = w_c D
-    (w = w_c (1 - eps + 1.5 eps^2), atan(1 - x) = pi/4 - x/2 - x^2/4):
-
-        K_D = K_RH (1 - 2 eps + 4.5 eps^2 + O(eps^3))
-
-    (:func:`critical_gain_closed_form`).  D (:func:`loop_delay`) collects
-    half a tick each for the learner's integrator, the CDMP's hold and the
-    arm's hold (1.5 T), the sensor's d ticks, and the low-frequency group
-    delay of the arm against the environment, from F / p_d = -(k_e + c_e s)
-    k_r / (m s^2 + (c_r + c_e) s + k_r + k_e):
-    tau_m = (c_r + c_e) / (k_r + k_e) - c_e / k_e.  For a soft environment
-    tau_m = 2 / w_n = 10 ms: the inner position loop, not the 1 kHz
-    sampling, is the main lag, and it is what makes (b) and (c) 10-12 % too
-    optimistic at k_env <= 1e4 N/m while (d) stays within 0.2 % of the
-    spectral radius's K_l* (1e2-1e6 N/m).
-
-The answer
-----------
-K_l* ~ alpha_z^2 beta_z |nu| T / (tau rho) (1 / k_env + 1 / k_robot)
-(1 - 2 eps + 4.5 eps^2):
-
-* **Where.** K_l* falls like 1 / k_env while k_env << k_robot and levels
-  off at the robot's own stiffness (series springs): no environment makes
-  the loop's static gain exceed k_robot.  A gain stable against a rigid
-  environment (:func:`critical_gain_rigid_environment`) is stable against
-  every environment (K_l* decreases monotonically in k_env; above 1e8 N/m
-  the sampled contact mode aliases and moves it by up to 3 %).
-* **Why.** The learner integrates the force at every tick, but a forcing
-  change reaches the tool only through the CDMP's second-order lag, whose
-  natural frequency w_c = sqrt(alpha_z beta_z) |nu| / tau is the lowest in
-  the loop; the loop oscillates at w_c once the integrator's rate
-  mu / T exceeds alpha_z |nu| / tau.  It is a CDMP-speed limit, not a
-  sampling limit: K_l* is nearly proportional to |nu| (slow guiding lowers
-  it; the delay term makes nu = 0.5 give 0.53 of the nu = 1 value), and
-  exactly to 1 / rho (it is lowest right after a covariance reset, largest
-  |x(s)|, at the start of the path).
-* **Which gain.** In :func:`~kinrefine.systems.rls_learner.wrench_gain`'s
-  terms (K_l = alpha_z beta_z kappa / k_ref), kappa* = alpha_z |nu| T k_ref
-  / (tau rho k_eff) (1 - 2 eps ...).  With k_ref = 800 N/m (the point
-  scenario's operator stiffness), nu = 1 and the worst-case rho: 2.2e-2
-  against the 800 N/m operator's hand, 1.9e-3 against a 1e4 N/m
-  environment, 1.3e-4 against a rigid one.  The paper's "lower K_l" is a
-  factor 1 / (w_c T) below what the quasi-static view suggests.
-  :func:`critical_fraction` converts.
-
-Time domain: :func:`confirm_in_time_domain` simulates the reduced Drake
-diagram at factors of K_l* and judges each run by :func:`envelope_ratio`
-(max |F| over the last window against the second, one period of the
-dominant mode each; > 1 divergent), with the durations of
-:func:`time_domain_plan`; :mod:`kinrefine.analysis.stability_multibody`
-applies the same criterion to the full nonlinear UR10 diagram.
-
-Scheduling: :func:`simulate_stiffness_jump` runs the loop through a
-tenfold stiffening of the contact with a fixed gain or with the gain of
-:mod:`kinrefine.systems.gain_scheduler` (k_env estimated online, K_l =
-0.1 K_l*(k_env_hat)); :mod:`kinrefine.analysis.scheduler_demo` does the
-same on the UR10 multibody loop with the GainScheduler system.
-
-Scope: one axis, the phase frozen (the loop is fast against the motion
-along the path), P frozen (a frozen-time analysis; the real rho only falls
-from the reset value as P shrinks, so the worst case is taken), linear
-bilateral contact.
+The closed forms, the answer and its scope: ``docs/experiments/stability.md``.
 """
 
 from __future__ import annotations
@@ -165,7 +51,15 @@ from kinrefine.analysis.admittance_loop import (
     jacobian_function,
     simulate_admittance_loop,
 )
-from kinrefine.systems.validation import as_array, positive_finite
+from kinrefine.models.validation import as_array, positive_finite
+from kinrefine.systems.gain_scheduler import (
+    GainSchedulerParams,
+    LoopModel,
+    estimator_step,
+    initial_estimator_state,
+    scheduled_gain,
+    stiffness_estimate,
+)
 
 CRITICAL_GAIN_METHODS = (
     "analytic",
@@ -207,7 +101,7 @@ def _expm(M):
     return result
 
 
-def _zoh(A, B, T):
+def zoh(A, B, T):
     """Exact zero-order-hold discretisation (Phi, Gamma) of x' = A x + B u."""
     n = A.shape[0]
     m = B.shape[1]
@@ -231,18 +125,18 @@ def _arm_blocks(params: AdmittanceLoopParams):
         ]
     )
     B = np.array([[0.0], [params.k_robot / m]])
-    Phi, Gamma = _zoh(A, B, params.time_step)
+    Phi, Gamma = zoh(A, B, params.time_step)
     return Phi, Gamma[:, 0], np.array([-params.k_env, -params.c_env])
 
 
-def _cdmp_blocks(params: AdmittanceLoopParams):
+def cdmp_blocks(params: AdmittanceLoopParams):
     """ZOH (Phi_c, Gamma_c) of eqs (1)-(2) on [p, z], input f, and C_p."""
     w = params.cdmp_rate
     alpha_z = params.gains.alpha_z
     alpha_beta = alpha_z * params.gains.beta_z
     A = w * np.array([[0.0, 1.0], [-alpha_beta, -alpha_z]])
     B = w * np.array([[0.0], [1.0]])
-    Phi, Gamma = _zoh(A, B, params.time_step)
+    Phi, Gamma = zoh(A, B, params.time_step)
     return Phi, Gamma[:, 0], np.array([1.0, 0.0])
 
 
@@ -261,7 +155,7 @@ def discrete_model_parts(params: AdmittanceLoopParams):
     d = params.sensor_delay_steps
     n = 5 + d
     Phi_m, Gamma_m, C_F = _arm_blocks(params)
-    Phi_c, Gamma_c, _ = _cdmp_blocks(params)
+    Phi_c, Gamma_c, _ = cdmp_blocks(params)
     A0 = np.zeros((n, n))
     A0[0:2, 0:2] = Phi_m
     A0[0:2, 2] = Gamma_m
@@ -292,7 +186,7 @@ def dominant_model(params: AdmittanceLoopParams, K_l: float) -> np.ndarray:
     sensor undelayed: F_k = -k_eff p_k.  The full model is
     :func:`discrete_model`.
     """
-    Phi_c, Gamma_c, C_p = _cdmp_blocks(params)
+    Phi_c, Gamma_c, C_p = cdmp_blocks(params)
     A = np.zeros((3, 3))
     A[0:2, 0:2] = Phi_c
     A[0:2, 2] = Gamma_c
@@ -349,7 +243,7 @@ def characteristic_polynomial(params: AdmittanceLoopParams, K_l: float) -> np.nd
     built without eigenvalues, for :func:`jury_stable`.
     """
     Phi_m, Gamma_m, C_F = _arm_blocks(params)
-    Phi_c, Gamma_c, C_p = _cdmp_blocks(params)
+    Phi_c, Gamma_c, C_p = cdmp_blocks(params)
     delay = np.zeros(params.sensor_delay_steps + 1)
     delay[0] = 1.0
     loop_open = _polynomial_times(
@@ -381,7 +275,7 @@ def jury_stable(coefficients) -> bool:
 
 
 # --------------------------------------------------------- critical gain
-def _bisect(is_stable, guess: float, rtol: float) -> float:
+def bisect_stable_gain(is_stable, guess: float, rtol: float) -> float:
     """Largest stable gain, stable set (0, K*), starting near ``guess``."""
     lo, hi = 0.5 * guess, 2.0 * guess
     while not is_stable(lo):
@@ -415,7 +309,7 @@ def critical_gain(params: AdmittanceLoopParams, *, rtol: float = 1e-6) -> float:
     def is_stable(K):
         return np.max(np.abs(np.linalg.eigvals(A0 + K * E))) < 1.0
 
-    return _bisect(is_stable, critical_gain_closed_form(params), rtol)
+    return bisect_stable_gain(is_stable, critical_gain_closed_form(params), rtol)
 
 
 def critical_gain_jury_test(
@@ -424,7 +318,7 @@ def critical_gain_jury_test(
     """K_l* by bisection on :func:`jury_stable` of the characteristic polynomial."""
     if _open_loop(params):
         return math.inf
-    return _bisect(
+    return bisect_stable_gain(
         lambda K: jury_stable(characteristic_polynomial(params, K)),
         critical_gain_closed_form(params),
         rtol,
@@ -438,7 +332,7 @@ def critical_gain_drake(params: AdmittanceLoopParams, *, rtol: float = 1e-6) -> 
     if _open_loop(params):
         return math.inf
     jacobian = jacobian_function(params)
-    return _bisect(
+    return bisect_stable_gain(
         lambda K: np.max(np.abs(np.linalg.eigvals(jacobian(K)))) < 1.0,
         critical_gain_closed_form(params),
         rtol,
@@ -485,7 +379,7 @@ def critical_gain_jury(params: AdmittanceLoopParams) -> float:
     """Closed form (c): Jury's binding condition on the sampled cubic."""
     if _open_loop(params):
         return math.inf
-    Phi, Gamma, C = _cdmp_blocks(params)
+    Phi, Gamma, C = cdmp_blocks(params)
     gains = params.gains
     # Normalised so that b1 + b2 = 1 + e1 + e0 (unit static gain f / (ab) -> p).
     b1, b2 = gains.alpha_z * gains.beta_z * _numerator(Phi, Gamma, C)
@@ -802,15 +696,6 @@ def simulate_stiffness_jump(
         scheduler: :class:`GainSchedulerParams` (defaults with this loop's
             k_robot, omega_n, tau, rho, delay if None).
     """
-    from kinrefine.systems.gain_scheduler import (
-        GainSchedulerParams,
-        LoopModel,
-        estimator_step,
-        initial_estimator_state,
-        scheduled_gain,
-        stiffness_estimate,
-    )
-
     scheduled = isinstance(gain, str)
     if scheduled and gain != "scheduled":
         raise ValueError(f"gain must be a number or 'scheduled', got {gain!r}")
@@ -832,7 +717,7 @@ def simulate_stiffness_jump(
         p = replace(params, k_env=float(k_env))
         A0, E = discrete_model_parts(p)
         phases.append((A0, E, float(k_env)))
-    _, Gamma_c, _ = _cdmp_blocks(params)
+    _, Gamma_c, _ = cdmp_blocks(params)
     goal_input = np.zeros(A0.shape[0])
     goal_input[2:4] = Gamma_c * params.gains.alpha_z * params.gains.beta_z
     x_rest = params.k_robot * penetration / (params.k_robot + k_before)

@@ -36,80 +36,7 @@ eqs 1-2 and 5 scaled by nu), the linearisation about nu = 0 (the operator
 holds the tool against the obstacle; the operator's constant push drops
 out).  The learning loop's CDMP and learner are those of variant (b).
 
-Derivations
------------
-With G the loop's rate constant and D the loop's delay (half a tick for
-the forward-Euler integrator of the update, half for the arm's hold, plus
-the sensor's d ticks):
-
-(a) tangent.  G = v k_1 k_r, char. polynomial
-    m s^3 + c s^2 + k s + G k_e (c = c_r + c_e, k = k_r + k_e, c_e = 0).
-    Routh: c k > m G k_e, i.e.
-
-        k_1*_RH = (c / (m v)) (1 / k_e + 1 / k_r) = (2 w_r / v)(1/k_e + 1/k_r),
-
-    w_r = sqrt(k_r / m): the same series springs as variant (b), but the
-    frequency is the arm's (36 rad/s here), not the CDMP's: the phase loop
-    has no CDMP lag.  At the bound the loop oscillates at the contact
-    resonance w = sqrt(k / m).  With the delay (D = (1 + d) T) the crossing
-    solves c w tan(w D) = k - m w^2 and k_1* = c w^2 / (v k_r k_e cos(w D))
-    (:func:`phase_force_closed_form`, one monotone equation in w); to first
-    order k_1* = k_1*_RH m / (m + c D).  The crossing sits at the contact
-    resonance, whose frequency grows like sqrt(k_e), so the delay matters
-    more the stiffer the obstacle, and k_1* is *not* monotonic: it falls
-    like 1 / k_e, has its minimum near k_e = 1e5 N/m (0.167 1/N with the
-    Panda's 3000 N/m, 4.5 kg, v = 0.1 m/s, d = 1), and rises again towards
-    the sampling limit of a rigid obstacle (x = 0, F = -k_r p_d:
-    p_{k+1} = p_k - T v k_1 k_r p_{k-d}, k_1* = a_d / (T v k_r) = 3.3 1/N),
-    which the delay approximation misses above ~1e7 N/m (the sampled
-    contact mode aliases).  The phase controller's default k_1 = 0.1 1/N
-    (:mod:`kinrefine.systems.phase_controller`) is within a factor 1.7 of
-    that minimum: the operator's push against an obstacle ahead is the
-    paper's "similar issue", and it is close.  In free space there is no
-    loop (F . t_p is the operator's alone); the operator's hand closes the
-    same loop with k_e its stiffness (k_1* = 0.74 1/N at 800 N/m).
-
-(a)/(c) normal.  As variant (b)'s closed forms with the static loop gain
-    k_eff replaced by the dimensionless k_e / (k_e + k_r):
-
-        K_l*_RH = alpha_z^2 beta_z |nu| T / (tau rho) (1 + k_r / k_e),
-
-    and the delay term (1 - 2 eps + 4.5 eps^2), eps = w_c D, D = (1.5 + d)
-    T + tau_m, where the arm's low-frequency group delay of -d / p_d =
-    (k_e + c s + m s^2) / (k + c s + m s^2) is tau_m = c / k - c / k_e < 0:
-    the robot's damping shows in the displacement as phase *lead*, so the
-    compliant variants' loop is *more* stable than the static gain
-    suggests, and the expansion fails (|eps| > 0.3) where k_e < k_r:
-    (:func:`displacement_learning_closed_form` returns the Routh bound
-    there).  The answer: K_l* falls like 1 / k_e while k_e << k_r and
-    levels off at the rigid value alpha_z^2 beta_z |nu| T / (tau rho) (1 -
-    2 eps_0 ...), eps_0 = w_c (1.5 + d) T: no environment makes the loop
-    gain exceed 1 (a displacement cannot exceed p_d); since k_r = 500 N/m,
-    almost every real environment is on the plateau.  In free space (no
-    static loop: d / p_d is a high-pass) the sampled loop still has a
-    limit, 3.7-4 times the plateau (52 for the Panda, 57 for the LWR 4,
-    after leaving out the neutral mode z = 1: with nothing to push
-    against, any constant f is an equilibrium); the closed forms, built
-    on the static gain, say inf there.  In
-    :func:`displacement_gain`'s terms: fraction kappa* = alpha_z |nu| T /
-    (tau rho) = 0.025 per tick at the worst-case rho.
-
-(c) tangent.  G = v k_3, char. polynomial (continuous, undelayed)
-    m s^3 + (c + G m) s^2 + (k + G c) s + G k_e.  Routh's condition
-    (c + G m)(k + G c) > m G k_e reduces to c k + G (c^2 + m k_r) + G^2 m c
-    > 0: true for every G > 0.  The loop is stable for any gain in
-    continuous time, whatever the environment: the displacement feeds back
-    the *error* p - p_d, and the compliant arm only slows it.  Only sampling
-    limits k_3: at the crossover (~1 / T) neither the arm nor the obstacle
-    moves, d = -p_d, and p_{k+1} = p_k - G T p_{k-d} is stable iff G T <
-    a_d (a_0 = 2, a_1 = 1, a_2 = 0.618; :func:`sampling_limit`):
-    k_3* ~ a_d / (v T), independent of k_e to within a few per cent
-    (:func:`phase_displacement_closed_form`): 1e4 1/m at v = 0.1 m/s,
-    i.e. nu = 1 for a 0.1 mm displacement, far above any usable k_3.
-
-Variant (a)'s tangential *learning* loop (its d has a tangential part in
-contact) is the normal learning loop with k_r = 3000 N/m; it is not
-repeated.
+The derivations and results: ``docs/experiments/stability.md``.
 """
 
 from __future__ import annotations
@@ -120,9 +47,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from kinrefine.analysis.admittance_loop import DEFAULT_RLS_GAIN
-from kinrefine.analysis.stability import _cdmp_blocks, _zoh
+from kinrefine.analysis.stability import cdmp_blocks, zoh
+from kinrefine.models.validation import as_array, finite, positive_finite
 from kinrefine.systems.cdmp import DmpGains
-from kinrefine.systems.validation import as_array, finite, positive_finite
 
 LOOPS = ("phase_force", "phase_displacement", "displacement_learning")
 """The loop kinds: eq (18) phase loop (variant a, tangent), eq (23) phase
@@ -231,7 +158,7 @@ def _arm(params: CompliantLoopParams):
         ]
     )
     B = np.array([[0.0], [params.k_robot / m]])
-    Phi, Gamma = _zoh(A, B, params.time_step)
+    Phi, Gamma = zoh(A, B, params.time_step)
     return Phi, Gamma[:, 0]
 
 
@@ -264,7 +191,7 @@ def discrete_model_parts(params: CompliantLoopParams):
     else:
         C[0], C[2] = 1.0, -1.0
     if learning:
-        Phi_c, Gamma_c, _ = _cdmp_blocks(params)
+        Phi_c, Gamma_c, _ = cdmp_blocks(params)
         A0[2:4, 2:4] = Phi_c
         A0[2:4, 4] = Gamma_c
         A0[4, 4] = 1.0

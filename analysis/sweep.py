@@ -59,7 +59,7 @@ from kinrefine.analysis.sweep_plots import plot_sweep
 from kinrefine.analysis.sweep_spec import is_success, metric_value
 from kinrefine.analysis.sweep_summary import format_markdown, summarize
 from kinrefine.analysis.sweep_task import execute_run
-from kinrefine.systems.files import atomic_write_bytes, atomic_write_text
+from kinrefine.models.files import atomic_write_bytes, atomic_write_text
 
 TABLE_NAME = "results.parquet"
 KEPT_ON_RESUME = ("ok", "error", "diverged")

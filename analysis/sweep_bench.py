@@ -33,7 +33,7 @@ from distributed import Client, LocalCluster
 
 from kinrefine.analysis.sweep import run_sweep
 from kinrefine.analysis.sweep_task import noop
-from kinrefine.systems.files import atomic_write_text
+from kinrefine.models.files import atomic_write_text
 
 WORKER_COUNTS = (1, 2)
 NOOP_TASKS = 500

@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 from kinrefine.diagrams.scenario_files import load_scenario, scenario_kind
-from kinrefine.systems.files import atomic_write_text
+from kinrefine.models.files import atomic_write_text
 
 SCENARIO_RUNNERS = {
     "point": "kinrefine.diagrams.point_refinement:run_point_refinement",

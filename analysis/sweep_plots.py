@@ -20,13 +20,13 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from kinrefine.analysis.style import (
+from kinrefine.analysis.sweep_summary import factor_levels, mean_interval
+from kinrefine.diagrams.style import (
     OKABE_ITO,
     SINGLE_COLUMN_WIDTH,
     paper_style,
     save_figure,
 )
-from kinrefine.analysis.sweep_summary import factor_levels, mean_interval
 
 
 def _file_name(text: str) -> str:

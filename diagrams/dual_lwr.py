@@ -33,48 +33,6 @@ tool frame: a piecewise-constant push (:class:`Push`), or a
 :class:`~kinrefine.systems.human_operator.HumanOperator` holding one tool
 (the ``dual-lwr-poles`` scenario, below).
 
-Decisions:
-
-* **Layout.** The poles lie horizontally along the base's y axis, tip facing
-  socket, so the arms stand 1.2 m apart (``spacing``; the 0.8 m default of
-  :mod:`~kinrefine.models.lwr4` leaves no room for two 0.56 m tools
-  pointing at each other) and the absolute frame starts at (0.5, 0, 0.5) m
-  with z along the poles, pointing from arm 1 to arm 2: inverse kinematics
-  there leaves every joint at least 25 deg from its limits.
-* **Tool frames** are chosen so that the assembled relative rotation is the
-  identity (the socket's frame H has z out of the socket; frame 2 is H
-  turned by pi about x), far from the pi at which the absolute orientation's
-  midpoint is undefined.
-* **Relative pose.** X_12 = (identity, (0, 0, ``gap``)): the pole tip stands
-  ``gap`` before the socket's mouth, on its axis (pre-insertion).  The
-  relative CDMP is fitted to that constant pose, so it holds it at any
-  phase; a demonstration with the insertion would make it move.
-* **Absolute stiffness.** Each arm's controller has 500 N/m and
-  50 N m/rad; with the relative coordinates held, the two act in parallel
-  on the absolute pose: a force on either tool moves the pair by
-  F / 1000 N/m.  Eq (23)'s k3 = 50 /m then gives nu = 0.9 for a 20 N push
-  along the path.
-* **Relative stiffness and tolerance.** The socket's radial clearance is
-  0.5 mm (:func:`~kinrefine.models.environments.add_pole_socket`): a pole
-  tip off the socket's axis by more does not enter; a tilt of more than
-  clearance / depth (0.5 mm / 40 mm = 12.5 mrad) jams it in the bore.
-  Those are the tolerances (``relative_position_tolerance_m``,
-  ``relative_angle_tolerance_rad``).  A push f on one tool opens the
-  relative position by f / (k + 2 K_r) at steady state
-  (:mod:`~kinrefine.systems.dual_arm`); K_r = 3e4 N/m keeps a 20 N push at
-  0.33 mm (measured), two thirds of the clearance.  K_r is bounded by the
-  discrete loop: a force across the pole at its tip swings the pole about
-  the wrist, an effective mass of under 0.1 kg per arm, so the relative
-  mode reaches 860 rad/s; the plant and controllers therefore run at
-  0.5 ms (omega dt = 0.43; at 1 ms, 5e4 N/m diverged).  The rotational
-  stiffness is 1000 N m/rad across the pole and 20 N m/rad about its axis,
-  where the tools' inertia is 2e-3 kg m^2 and a round pole needs none.
-  Damping is critical for the two arms' task inertias in series at the
-  start configuration
-  (:func:`~kinrefine.systems.dual_arm.critical_relative_damping`).
-* **Frenet-Serret frame.** The gains are isotropic, so R_WF does not change
-  the impedance; the stack's frame is still connected (eq 32).
-
 The ``dual-lwr-poles`` scenario (:func:`run_dual_lwr_poles`,
 ``kinrefine simulate dual-lwr-poles --out DIR``): the stored absolute
 policy is the carry demonstration (:func:`carry_demonstration`, the pair
@@ -90,145 +48,8 @@ dual_lwr_poles``); ``--replay`` draws both arms, the poles, the socket and
 the absolute paths in Meshcat (:mod:`kinrefine.analysis.replay`, from the
 ``q`` and ``frame`` logs and :func:`add_dual_lwr_scene`).
 
-* **The hand is the HumanOperator, not a Push.**  A Push is a wrench
-  constant over an interval: it cannot follow a path, turn, or pull toward
-  an intended pose, so it cannot refine anything on purpose.  The
-  HumanOperator fits as it is: it holds one tool frame (its inputs are
-  controller 1's measured p_WE, quaternion_WE, V_WE; its wrench acts on
-  tool 1's body at frame 1 through the PointWrenchApplier), its progress
-  input is the absolute stack's, and its target is the intended path of
-  *the held tool*, the intended absolute path mapped through the inverse
-  map (:func:`~kinrefine.systems.dual_arm.arm_poses`) with the held
-  relative pose (:func:`held_tool_path`).  Its push along the path
-  displaces the pair along t_p, which eq (23) turns into nu (no wrench is
-  measured: variant c); its pull across the path is the displacement d''
-  (eq 24) the learner absorbs.  The absolute frame lies 15 mm from tool 1
-  (half the gap), so the hand's force on tool 1 acts on the absolute pose
-  with a lever of 15 mm: next to no torque.  Pushing arm 2 instead
-  (``held_arm=2``) is the same by symmetry.
-* **The intended path** (:func:`intended_absolute_path`): the carry's
-  absolute path displaced by ``obstacle_offset_m`` = 30 mm times a C2
-  bump over progress [0.2, 0.8] (peak at 0.5), normal to the path in the
-  vertical plane through its tangent (the carry descends, so "up and
-  forward": an obstacle under the middle of the carry); the orientation
-  and both ends are the policy's.  A displaced assembly location (the end
-  pose moved) would need the end pose refined: the learner's updates
-  vanish there with the phase, so the operator must press at the end
-  (``Leg.dwell``, 3 s per end in the point scenario), seconds of simulation
-  at a realtime factor of 0.25; left for later.
-* **Learner**: the augmented error (``regressor="augmented"``), kappa 1,
-  gamma 3, by measurement on the quick session (two passes, 0 -> 0.85 ->
-  0.15, the hand pushing along the intended path's chord): absolute
-  position RMS 11.2 -> 4.6 -> 1.6 mm, max 30 -> 10.8 -> 3.5 mm,
-  orientation RMS (at the nearest position; the intended orientation is
-  the policy's) 6.1 -> 5.7 -> 3.6 mrad; the station's default (filtered
-  regressor, kappa 0.5, gamma 1, the point scenario's variant c) gave
-  11.2 -> 3.4 -> 3.7 mm, 30 -> 7.7 -> 9.1 mm, 6.1 -> 9.2 -> 8.0 mrad: its
-  correction trails the operator in the direction of travel (the residual
-  peaked at progress 0.45 after the forward pass) and the pass back
-  shifted it the other way instead of reducing it.
-* **The hand feels the tangent** (``operator_feels_tangent``, the
-  HumanOperator's ``t_p`` input from the absolute stack), by measurement
-  on the full session: with the chord the third pass ended at 2.4 mm RMS,
-  6.1 mm max and the end pose 1.85 mm off, with hooks of about 5 mm at
-  both rest-to-rest ends of the refined path (there the chord and the held
-  t_p differ, and the part of the 20 N push across t_p is learned as a
-  correction, the HumanOperator's "Felt tangent" note); with the felt
-  tangent 1.5 mm RMS, 2.8 mm max, end pose 0.5 mm.  The cost: tilt peaks
-  of 2.4-3.0 mrad (against 0.9) when the Frenet-Serret frame, held while
-  the path is slow, starts to turn and the hand's push turns with it;
-  within the 12.5 mrad tolerance.
-* **The operator** (``OperatorParams(patience=1.0)``, else the defaults:
-  800 N/m hand, 0.3 N noise, tolerance 0.02, noise seed 0).  The robot stops about 0.01
-  in progress short of the hand's turning point: there the hand's lead is
-  small, its push (push_gain x lead) falls inside eq (23)'s 2 mm deadband
-  (2 N at the pair's 1000 N/m).  A tolerance of 0.003 (the point
-  scenario's) made every turn wait out the whole patience (measured: the
-  robot held at 0.840 for a turn at 0.85).  The guided passes run at
-  0.2 progress/s (nu 0.8); measured nu 0.62-0.68 while guided, the hand's
-  force 15-18 N.
-* **Passes**: three over the whole path (0 -> 1 -> 0 -> 1) by default;
-  ``quick=True`` runs ``quick_passes``, over the obstacle and back
-  (0 -> 0.85 -> 0.15), 11 s simulated, for the tests.
-* **Measured** (defaults; ``run_dual_lwr_poles()``, i.e.
-  ``kinrefine simulate dual-lwr-poles``): absolute position RMS 11.2 ->
-  4.3 -> 1.55 -> 1.53 mm (86 %), max 30 -> 11.5 -> 3.8 -> 2.8 mm, end pose
-  within 0.5 mm, orientation RMS 6.1 -> 6.5 -> 4.3 -> 5.9 mrad; relative
-  lateral error at most 0.30 mm (tolerance 0.5), tilt 3.0 mrad (12.5),
-  hand force 16-19 N, no contact, no saturated joint; passes of 6.8, 7.2,
-  7.1 s; the insertion succeeds (below).  Quick (``quick=True``): 11.2 ->
-  4.3 -> 1.5 mm RMS (87 %), max 30 -> 11.5 -> 3.6 mm; lateral 0.30 mm,
-  tilt 2.6 mrad.
-* **Cost.** The plant, both controllers and the relative CDMP run at
-  0.5 ms (the relative stiffness needs it, above): realtime factor 0.17-
-  0.31 on the shared 2-core machine (21 s of session in 99 s, the quick
-  session's 11 s in 45-55 s, plus 2.5 s of insertion in 8-13 s).  A
-  cProfile of 3 s of guided session (self time, inflated for small Python
-  functions): the quaternion jets of the cooperative maps
-  (:mod:`~kinrefine.systems.dual_arm`: AbsoluteRelativePose, ArmDesiredMotion,
-  RelativeImpedance, each pose's second-order jet in pure Python) 31 %;
-  the C++ simulator itself (plant, SceneGraph, framework, AdvanceTo's
-  self time) 13 %, with port evaluation and copies another ~10 %; the two
-  FsImpedanceControllers 11 %; the relative BidirectionalCdmp (Python
-  CDMP step at 2 kHz, plus the metrics' rollouts) 10 %; the
-  HumanOperator 2.5 %; the RefinementStack (numba) 2 %.  The cheapest
-  gains: the jets compiled (numba) or fused into one system, and the
-  constant relative CDMP replaced by its pose while the carry runs.
-* **Relative tolerance, checked per pass.**  The socket bounds the error
-  *across* the pole axis: the lateral position (x, y of frame 1) against
-  the radial clearance, 0.5 mm, and the tilt (the rotation vector's part
-  across the axis) against clearance / depth, 12.5 mrad
-  (``relative_within_tolerance``).  The axial error (the gap is 30 mm) and
-  the rotation about the round pole's axis do not decide the insertion;
-  they are reported too (``relative_axial_error_max_m``,
-  ``relative_position_error_max_m``, ``relative_angle_error_max_rad``) and
-  measured within the same bounds.  With the hand's 16-19 N on one tool
-  the lateral error stays at 0.26-0.30 mm (f / (k + 2 K_r) = 0.31 mm at
-  18.6 N), the tilt below 3 mrad.
-* **Contact force**: the sum of the point-contact forces on tool 1's body
-  (:class:`~kinrefine.systems.tcp_signals.ContactForceOnBody`), the pole
-  that enters the socket; zero throughout the carry (the tip stays 30 mm
-  before the mouth), which is part of the success.
-* **The insertion** (:func:`insert_poles`, after the session when
-  ``insertion_depth_m`` > 0): a fresh station whose absolute stack holds
-  the refined carry's end pose (a CDMP at rest there; with no hand eq (23)
-  keeps nu = 0) while the relative CDMP runs an insertion policy
-  (:func:`insertion_demonstration`: the socket's mouth from 30 mm before
-  the tip to 20 mm behind it, minimum jerk over 2 s) at nu = 1 on its own
-  clock.  The carry's relative CDMP is fitted to the constant
-  pre-insertion pose and shares the stack's phase, so during the guided
-  carry nothing can insert by accident.  Success: the tip 18 mm or more
-  beyond the mouth (insertion depth - 2 mm) with the contact force below
-  20 N.  Measured: 20.0 mm deep, 0.3 nm off the axis, no contact at all
-  (the relative pose is held to nanometres without a hand), 2.5 s in
-  12-13 s of wall time.  That contact is real: the same insertion with the
-  pair misaligned by 1 mm (twice the clearance) meets the socket's rim at
-  79 N and jams against the wall (12 N, 8 mm deep at 1.3 s).
-
-``metrics.json`` of :func:`run_dual_lwr_poles`:
-
-* ``passes``: entry 0 the policy before refinement, then one per pass
-  (a pass ends when the operator turns):
-  ``position_rms_m``, ``position_max_m``, ``orientation_rms_rad``,
-  ``orientation_max_rad``, ``end_position_error_m``,
-  ``end_orientation_error_rad`` (the absolute policy's path against the
-  intended absolute path,
-  :func:`~kinrefine.diagrams.point_refinement.policy_error`), and for the
-  passes ``relative_lateral_error_max_m``, ``relative_axial_error_max_m``,
-  ``relative_position_error_max_m``, ``relative_tilt_error_max_rad``,
-  ``relative_angle_error_max_rad``, ``relative_within_tolerance``,
-  ``max_contact_force_N``, ``max_hand_force_N``, ``duration_s``,
-  ``realtime_factor``.
-* ``tolerances``: ``relative_lateral_m``, ``relative_tilt_rad``.
-* ``session``: the relative errors and forces over the whole session,
-  ``saturated_steps``, ``finite``, ``passes_completed``,
-  ``absolute_rms_reduction`` (1 - last / first position RMS).
-* ``insertion``: ``depth_m``, ``required_depth_m``, ``lateral_offset_m``,
-  ``max_contact_force_N``, ``force_limit_N``, ``finite``, ``success``,
-  ``duration_s``, ``realtime_factor`` (:func:`insert_poles`).
-* ``simulation``: simulated time (session and insertion), wall time
-  (total, build, session, metrics, insertion) and the realtime factor of
-  the guided session.
+Decisions, findings and the ``metrics.json`` keys:
+``docs/experiments/dual-lwr-poles.md``.
 """
 
 from __future__ import annotations
@@ -258,6 +79,7 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
+from kinrefine.diagrams.path_plots import draw_policy_paths, pass_policies
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
 from kinrefine.diagrams.scenario_files import (
     check_choice,
@@ -268,6 +90,7 @@ from kinrefine.diagrams.scenario_files import (
 )
 from kinrefine.models.environments import add_pole_socket
 from kinrefine.models.lwr4 import add_dual_lwr4
+from kinrefine.models.quaternions import quat_exp, quat_multiply
 from kinrefine.models.tools import add_tool
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.cdmp_system import BidirectionalCdmp
@@ -290,7 +113,6 @@ from kinrefine.systems.human_operator import (
 )
 from kinrefine.systems.phase_controller import PhaseControllerParams
 from kinrefine.systems.point_wrench_applier import PointWrenchApplier
-from kinrefine.systems.quaternions import quat_exp, quat_multiply
 from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import REGRESSORS, RlsParams, displacement_gain
 from kinrefine.systems.tcp_signals import ContactForceOnBody
@@ -1438,10 +1260,11 @@ def write_outputs(result: DualLwrPolesResult, out_dir) -> list[Path]:
 
 def plot_poles(result: DualLwrPolesResult, path_without_suffix) -> list[Path]:
     """Original, refined and intended absolute paths; the relative error."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.refinement_plots import draw_policy_paths, pass_policies
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 
     tolerances = result.metrics["tolerances"]
     policies = pass_policies(result.initial_policy, result.snapshots)

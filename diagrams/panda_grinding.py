@@ -25,151 +25,8 @@ on the grinder (:class:`~kinrefine.systems.contact_pressing.
 ContactForceOnBody`) and the learner's pressing offset
 (:class:`~kinrefine.systems.contact_pressing.PressingOffset`).
 
-Decisions (where the paper and the brief leave a choice):
-
-* **Placement.** The shoe's frame H (sole plane, x_H to the toe) is
-  ``shoe_position`` in front of the Panda, x_H along the world's y (the
-  path runs across the robot's front, so both ends are equally far from
-  the shoulder and the wrist tilts about one axis).  Both shoes sit on the
-  same last holder: one X_WH, the second shoe 9.25-10 mm outside the
-  first along the path (:class:`~kinrefine.models.environments.
-  CurvedSurface`).
-* **The demonstration** (:func:`grinding_demonstration`): on the first
-  shoe, the path parameter s of ``path_point_W`` runs from heel to toe at
-  constant speed with quintic speed ramps over the first and last
-  ``ramp_fraction`` of ``duration_s`` (:func:`path_timing`; rest to rest,
-  as a CDMP needs).  A minimum-jerk s(t) was tried first: it spends
-  progress 0-0.15 and 0.85-1 on 2 % of the path, where a few millimetres
-  of normal correction turn the path's direction into the surface normal,
-  the Frenet-Serret tangent (3000 N/m) presses into the shoe and the
-  refined replay reached 10-30 N there.  E at p(s) + n(s) (h - depth),
-  h = 15 mm from E to the drum's face, so the face's centre lies
-  ``depth`` beyond the surface; z_E = -n
-  (the tool axis along the surface normal, into the shoe), x_E against the
-  path's direction (the flange's x then stays 45 deg from the Panda's
-  ready pose, well inside joint 7's range).  The depth makes the compliant
-  arm press with the nominal force: the 500 N/m normal stiffness (the
-  Frenet-Serret normal of this convex path is the surface normal, into
-  the shoe) in series with the contact's 5e4 N/m,
-  depth = F (1 / 500 + 1 / 5e4) = 10.1 mm at 5 N.
-* **Nominal force and band.** 5 N, and the success band nominal +/- 50 %
-  (2.5-7.5 N) over progress 0.1-0.9 (the ends are the speed ramps, where
-  the policy starts and stops at rest, in contact).  The force is judged
-  through a 21 ms moving median (:func:`smoothed_force`): the point contact
-  between the drum's flat face and the ellipsoid has one-step spikes of
-  +/- 2 N (measured on the first shoe), which remove no material.  With
-  the compliant normal, a shape error e changes the force by 500 N/m e:
-  the second shoe's 10 mm give
-  +5 N, double the nominal force.  Preston's law makes the material
-  removal proportional to the pressure, so +/- 50 % is a coarse but
-  meaningful tolerance on an even grind; and it is what separates the
-  unrefined policy (about 10 N) from a refined one.  A 10 N nominal force
-  would put the unrefined policy at +50 %, on the band's edge: the arm's
-  compliance would hide the shape error the experiment is about.
-* **The intended path** (the operator's target): the demonstration's
-  construction on the second shoe at the same progress (E at the second
-  surface's point plus h - depth along its normal, z_E = -n).  It lies
-  ``depth`` inside the shoe: the hand's pull toward it is the operator
-  pressing the grinder onto the shoe (about 8 N at the 800 N/m hand), and
-  the pushes along the path (the hand's lead) move it forward and back.
-* **Pressing offset in the learner** (``pressing_compensation``).  The
-  paper's d (eq 21, or d'' of eq 24) drives the desired path to where the
-  tool is; in contact that is the surface, so the refined policy would
-  lose the pressing depth and with it the grinding force
-  (:mod:`kinrefine.systems.contact_pressing`, measured below).  The stack
-  therefore sees the grinder's position moved by the nominal depth against
-  the contact force, gated over the first ``contact_gate_N``: the learner
-  transfers the shape, and the pressing depth stays what the demonstration
-  set.  ``pressing_compensation=False`` runs the paper's learner.
-* **Frenet-Serret hold.** ``fs_min_speed`` 0.03 m/s (point_refinement:
-  0.01), half the path's cruising speed: the frame holds through the
-  ramps, where the path's direction is set by its small normal
-  corrections rather than by its progress along the shoe.
-* **Learning fraction.** kappa = 0.15, a fifth of PIH's 0.8.  In contact
-  the learner sees the whole displacement (the shoe holds the tool; in
-  free space the hand's 800 N/m against the arm's 500 N/m passes 0.6 of
-  it), and the transformation system's lag adds to that: measured at the
-  path's ends, kappa = 0.4 overshot the normal correction from -9 to
-  +12 mm in one pass, and 0.8 diverged within the first pass (78 N).
-  With the pass plan below, the final replay's force over the band
-  (2.5-7.5 N) measured, for two passes / three passes: kappa 0.15
-  3.89-6.36 / 3.86-7.38 N, all in band; 0.2 3.1-7.2 N / 99.3 % in band
-  (7.5+ N at progress 0.12); 0.25 98.7 % (7.7 N at 0.12).  (Measured
-  before the runs started at rest and the replays at the refined start,
-  below; the default is now 3.89-6.47 N.)
-* **Pass plan.** Two passes, each forward to the end (progress 1) and
-  back to the start (0) at 0.15 progress/s (nu = 0.75), the hand pressing
-  for 3 s at each end (``[to, speed, dwell]`` legs).  The press at the
-  start matters most: the start pose is the CDMP's initial condition, not
-  a forcing term, and it is taught only through the reverse CDMP's end
-  pose while the phase is stopped there (rls_learner, "End pose"; the
-  turn's resynchronisation hands it to the forward CDMP).  Turning short
-  of the ends (0.97 and 0.03, the earlier plan, to keep the hand's end
-  push off the learner; d'' of eq 24 drops that push anyway) left the
-  refined policy starting 9 mm inside the second shoe: the step from
-  there to the learned path rang through progress 0.02-0.14, and the
-  final replay peaked at 10.4 N at progress 0.12, inside the band (95.5 %
-  of the band's samples in band, position RMS 9.5 -> 4.9 -> 4.1 mm).
-  With the presses: RMS 9.5 -> 1.6 -> 0.9 mm and every sample in band.
-* **Displacement.** ``d_double_prime`` (eq 24) by default: the operator's
-  push (10 N displaces E by 3.3 mm along the 3000 N/m tangent) and the
-  drum's friction along the path (0.3 x the contact force) would teach d
-  a shift of the path along itself, one way forward and the other back.
-* **Velocity pass.** K_l = 0 and the rotation raised to 30 N m/rad (the
-  Panda gains' maximum), but the normal plane kept at 500 N/m: along the
-  surface normal the shoe holds the tool, and a stiffer normal would
-  multiply the grinding force (by six at 3000 N/m); the binormal cannot be
-  stiffened alone, because on this planar path the frame's n and b (from
-  p' x p'') swap where the curvature is small against the speed changes
-  (seen in the session), and 3000 N/m along b then pressed with 52 N.
-* **Start at rest on the shoe** (:func:`settled_start_configuration`).
-  Every run (the replays and the session) starts with the drum resting on
-  the shoe at the path's start, as a real tool rests on the workpiece
-  before a run: the arm is placed with the face touching the shoe and
-  settles for 0.3 s (policy held, no hand) on a context of its own, and
-  the run starts from there at rest.  Placed just touching, the arm's
-  spring is stretched with no contact force against it (the policy's
-  start lies 19 mm beyond the second shoe along its normal and 4 mm
-  aside): every run opened with the drum dropping into the shoe and
-  slipping for ~60 ms, and each replay's ``max_force_N`` was that
-  transient's (measured on defaults: first shoe 8.1 -> 5.8 N, initial
-  replay 17.9 -> 12.8 N, final replay 15.3 -> 9.8 N, the session's first
-  pass 28.0 -> 21.5 N; the band metrics, over progress 0.1-0.9, and the
-  passes' errors are unchanged).  The session's hand then takes hold at
-  t = 0 and presses its ~8 N onto the resting drum.
-* **The refined start.** The start presses teach the start pose through
-  the reverse CDMP's end; a replay of the refined policy starts there
-  (:meth:`~kinrefine.systems.cdmp.CartesianDmp.initial_state`).  It
-  started at the demonstration's start before, 10 mm inside the second
-  shoe, and the final replay opened at 9.8 N, falling to 3.9 N by
-  progress 0.08; it now opens at 5.8 N (the taught start), dips to 2.9 N
-  at 0.08, inside the speed ramp, and peaks at 6.5 N over the whole
-  replay (band 3.89-6.47 N, every sample in band; before 3.89-6.36 N).
-* **Replays** (:func:`replay_policy`): a fresh station, nu_cmd = 1, no
-  operator, the grinder at rest on the shoe at the path's start; the force
-  guard at ``force_limit_N`` (far above the band) only stops a runaway.
-
-``metrics.json`` (:func:`run_panda_grinding`):
-
-* ``nominal``: ``force_N``, ``band_N`` [low, high], ``band_progress``,
-  ``pressing_depth_m``.
-* ``first_shoe_replay``, ``initial_replay``, ``final_replay``: the original
-  policy on the first shoe (the demonstration's own force), the original
-  policy on the second shoe (before refinement) and the final policy on
-  the second shoe, each with ``force_min_N``, ``force_max_N``,
-  ``force_mean_N`` (contact force over the band's progress),
-  ``in_band_fraction``, ``in_band`` (every sample in band), ``max_force_N``
-  (whole replay), ``duration_s``, ``realtime_factor``.
-* ``passes``: entry 0 the policy before refinement, then one per pass:
-  ``position_rms_m``, ``position_max_m``, ``orientation_rms_rad``,
-  ``orientation_max_rad``, ``end_position_error_m``,
-  ``end_orientation_error_rad`` (against the intended path,
-  :func:`~kinrefine.diagrams.point_refinement.policy_error`), and for
-  passes ``max_force_N`` (contact), ``duration_s``, ``realtime_factor``.
-* ``velocity_pass``: ``speed_profile_rms_relative_error``,
-  ``duration_s``, ``replay_duration_s``, ``max_force_N``,
-  ``realtime_factor``.
-* ``simulation``: simulated and wall time, realtime factor.
+Decisions, findings and the ``metrics.json`` keys:
+``docs/experiments/panda-grinding.md``.
 """
 
 from __future__ import annotations
@@ -194,9 +51,10 @@ from pydrake.systems.primitives import (
 from scipy.ndimage import median_filter
 
 from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes, run_pass_plan
+from kinrefine.diagrams.path_plots import draw_policy_paths, pass_policies
 from kinrefine.diagrams.point_refinement import (
-    _speed_profile_from_logs,
     policy_error,
+    speed_profile_from_logs,
     write_metrics,
 )
 from kinrefine.diagrams.scenario_files import (
@@ -690,7 +548,7 @@ def solve_start_configuration(station: GrindingStation, plant_context) -> np.nda
 
 
 START_SETTLE_S = 0.3
-"""How long the arm rests on the shoe before a run starts [s] (:func:`_start`)."""
+"""How long the arm rests on the shoe before a run starts [s] (:func:`start_run`)."""
 
 START_SETTLED_SPEED = 2e-3
 """The drum's speed [m/s] under which the settled arm counts as at rest: the
@@ -727,7 +585,7 @@ def settled_start_configuration(station: GrindingStation) -> np.ndarray:
     return plant.GetPositions(plant_context, robot.model_instance).copy()
 
 
-def _start(station: GrindingStation, *, operator_holds: bool) -> StationRun:
+def start_run(station: GrindingStation, *, operator_holds: bool) -> StationRun:
     """The station at rest on the shoe (:func:`settled_start_configuration`).
 
     Placed with the face just touching the shoe, the arm's spring is
@@ -800,7 +658,7 @@ def replay_policy(
     station = make_grinding_station(
         policy, scenario, shoe_variant=shoe_variant, with_operator=False
     )
-    run = _start(station, operator_holds=False)
+    run = start_run(station, operator_holds=False)
     outcome = run_autonomously(run, 3.0 * policy.tau, chunk=0.05, settle_s=0.3)
     logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
     metrics = force_along_path(logs, outcome["start"], outcome["end"], scenario)
@@ -873,7 +731,7 @@ def run_panda_grinding(
         sim_replays += metrics[name]["duration_s"]
 
     station = make_grinding_station(dmp, scenario, shoe_variant="second")
-    run = _start(station, operator_holds=True)
+    run = start_run(station, operator_holds=True)
     stack = station.stack
     wall_start = time.perf_counter()
     snapshots = [{"time": 0.0, "policy": dmp, "wall": 0.0}]
@@ -936,7 +794,7 @@ def run_panda_grinding(
 
     final = refined
     if velocity_started is not None:
-        final, velocity_metrics = _speed_profile_from_logs(
+        final, velocity_metrics = speed_profile_from_logs(
             refined, logs, velocity_started, scenario
         )
         duration = session_end - velocity_started
@@ -996,10 +854,11 @@ def write_outputs(result: PandaGrindingResult, out) -> list[Path]:
 def plot_grinding_paths(result: PandaGrindingResult, path_without_suffix) -> list[Path]:
     """Original and refined paths of E, the intended one and both shoes, in
     the path's plane (H's x-z plane)."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.refinement_plots import draw_policy_paths, pass_policies
-    from kinrefine.analysis.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
 
     scenario = result.scenario
     X_HW = scenario.X_WH.inverse()
@@ -1042,9 +901,11 @@ def plot_force_along_path(
     result: PandaGrindingResult, path_without_suffix
 ) -> list[Path]:
     """Contact force against progress in the replays, with the band."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
 
     scenario = result.scenario
     low, high = scenario.band_N

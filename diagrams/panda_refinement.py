@@ -32,155 +32,7 @@ p_WE, quaternion_WE).  S the peg's body frame, mounted at X_FS (the grasp);
 P the peg's actual tip (the tool's frame_E).  With the designed grasp
 X_FS = I and P = E.
 
-Decisions (where the paper and the brief leave a choice):
-
-* **Placement.** The bundled demonstration (:func:`~kinrefine.models.
-  demonstrations.peg_in_hole_approach`) lies in a Panda's workspace at the
-  origin as it is: inverse kinematics reaches every pose of it with the
-  flange pointing down at the end, away from the joint limits, so
-  X_WDemo = I.  The hole's entry is ``insertion_depth`` above the policy's
-  end, its axis vertical through the end position, its sides along the
-  end pose's x and y: the designed grasp inserts the peg by that depth.
-* **The displaced grasp.** X_FS = (rotation of ``grasp_rotation_deg`` about
-  the flange's y axis, offset ``grasp_offset_m`` along its x axis): the peg
-  slipped along the jaws and pivoted in the fingers' plane.  Both move the
-  tip the same way (10 mm + 80 mm sin 5 deg = 17 mm), so the tip lands on
-  the plate beside the hole.
-* **The intended path** (the operator's target, :func:`intended_path`):
-  the nominal E pose that puts the actual tip P on the policy's path,
-  X_WE = X_WE_policy X_PE, blended in smoothly from the policy over
-  progress [``blend_start``, ``blend_end``] (the free-space approach
-  needs no correction, the descent all of it).
-* **Auto-start.** The policy runs at nu_cmd = 1 (K_l = 0: executing does
-  not learn) until the wrist sensor's |f| exceeds ``force_limit_N``; then
-  nu = 0, the CDMP holds, and the operator takes hold of the tool at that
-  progress (:meth:`HumanOperator.TakeHold`) and runs the pass plan.  15 N:
-  far above the sensor's inertial load of the 0.19 kg peg (< 0.5 N) and
-  reached 5 mm after a blocked contact at 3000 N/m (tangential stiffness),
-  so the robot stops before it presses hard, as a Panda's collision reflex
-  does (libfranka's examples set 20 N Cartesian thresholds).  The impact
-  of the blocked descent overshoots it (21-61 N measured at first contact).
-* **Displacement.** The paper's d (eq 21) by default, by measurement (two
-  passes, augmented, noise seed 0; :class:`PandaPihScenario`
-  ``displacement``): against d'' (eq 24) it leaves the position RMS a
-  little higher (2.6 against 2.2 mm) and the end pose further off (5.2
-  against 2.8 mm, held by the walls in the replay either way) but the
-  orientation much closer (0.3 against 1.0 deg RMS), the guided passes
-  gentler (9.2 against 21.7 N in the second), and the refined descent no
-  deeper than 37 mm: with d'' it runs 8-16 mm ahead along the path in the
-  descent (d'' does not teach along the path, and the augmented error's
-  correction is not projected), and the operator's push and then the
-  replay itself take the tip down to the hole's bottom at 40 mm (21.7 N in
-  the second pass; 1.6 N in the replay) before it rises to its end depth.
-* **The hole** (:func:`~kinrefine.models.environments.add_peg_hole`): 30 mm
-  square peg, ``clearance_m`` 1 mm (hole side minus peg side, 0.5 mm per
-  side: a loose running fit for a 30 mm aluminium peg; the paper does not
-  give it), 40 mm deep, a 45 deg entry chamfer 5 mm wide, walls 40 mm
-  thick; each wall one convex prism (a right trapezoid extruded).  The
-  module used to build the chamfer from boxes; there the wall's top face
-  met the chamfer's lower edge, and a peg corner arriving 0.3 mm outside
-  the wall's line at the chamfer's foot was pushed up (contact normal
-  vertical, a ledge no real chamfer has), the guard tripped at 29 N.  The
-  convex walls have no such ledge (the same policy: 21 N, the rest of
-  that trip is the entry speed, below).
-* **Learner.** ``regressor="augmented"`` (Monopoli's augmented error,
-  :mod:`~kinrefine.systems.rls_learner`) with gamma 3 and kappa
-  (``learning_fraction``) 1, the point scenario's choice for variant a.
-  Measured against the previous default (filtered, kappa 0.8): that one
-  overshot within a leg and wiggled the descent, the replay stopped at the
-  entry; the augmented error with passes to 1.0 reaches 2.6 mm RMS after
-  the second pass (1.5-2.2 mm with d'').  kappa 0.8 gives the same to
-  0.1 mm and inserts the peg as well (1.8 N, with d''); see the numbers
-  below.
-* **Passes.** Two, each back to progress 0.3 and forward to the end (1.0).
-  The descent into the hole lies beyond progress 0.86, so a pass that
-  turns before the end never refines it: the former plan (turns at 0.85,
-  0.85, 0.97) left the end pose 16 mm off, and its replay went in only
-  because the chamfer and the walls held the peg against a policy 17 mm
-  beside the hole (50 N in the velocity pass).  A third pass does not
-  help (measured before the velocity pass's change below): position RMS
-  2.2 -> 3.6 mm, end 2.8 -> 7.5 mm with d''; 2.6 -> 3.7 mm, end 5.2 ->
-  8.1 mm with d; the error it adds is in the descent and at the end pose,
-  where the walls hold the peg and the two CDMPs' end poses overshoot to
-  either side of it (live D - E of +-10-12 mm at the turns).
-* **The operator slows down at the hole** (``guide_speed_profile``): in
-  every guided leg and in the velocity pass's withdrawal the hand's pace
-  falls from 0.15 progress/s before progress 0.75 to 0.05 beyond 0.82 (25
-  mm/s along the descent, whose path runs at about 0.5 m per unit
-  progress there), as a person handles a peg at a hole.  At 0.15 the
-  first pass drags the peg into the chamfer at 75 mm/s.
-* **Velocity pass.** K_l = 0 from its first leg (the withdrawal to 0) on;
-  the normal-plane stiffness is raised to the tangential 3000 N/m
-  (rotation 30 N m/rad), the Panda gains' maximum, only when the forward
-  leg starts, in free space.  Raised at the start of the withdrawal, with
-  the peg in the hole, the stiffer plane pulled the policy's residual
-  offset against the walls at once (43 N, against 13 N now).  The
-  operator teaches 0.04 progress/s beyond progress 0.85 (nu = 0.2, about
-  20 mm/s into the hole; ``velocity_profile``), as a person inserts a peg.
-  That is margin: the default refined policy also inserts at its own
-  speed (nu = 1, 50 mm/s at the entry) with at most 4.7 N (9.7 N with
-  d''; 2.4 N with the learned profile).  It matters for a policy whose
-  descent is off: a tip that meets the chamfer has to be moved sideways
-  within milliseconds against the arm's apparent mass (peak force about
-  v sqrt(k_contact m)); measured with a three-pass policy (kappa 1, d'')
-  whose descent slanted 13 deg: 17.7 N at nu = 1 (trips), 15.4 N at 0.5,
-  14.4 N at 0.3, for 0.3 mm of lateral error at the chamfer's foot.
-* **Success of the final replay** (nu_cmd = 1 with the learned speed
-  profile, K_l = 0, no operator): the actual tip reaches
-  ``insertion_depth`` below the entry within ``depth_tolerance_m`` (2 mm:
-  with 0.5 mm of clearance per side a tip that far down is in the hole,
-  and the remaining depth is what the compliant robot's tracking lag and
-  the wall friction may hold back), and the force guard did not trip (max
-  contact force below the limit).
-* **Measured** (defaults, ``kinrefine simulate panda-pih``): the first
-  attempt trips at progress 0.881 (42 N at the impact); position RMS 12.5
-  -> 6.0 -> 2.6 mm, orientation RMS 3.7 -> 1.9 -> 0.3 deg, end pose 17.0
-  -> 12.5 -> 5.2 mm; max contact force 30.6 N in the first pass (at its
-  first tick: the tail of the attempt's impact; the guided part stays
-  below 11 N) and 9.2 N in the second (the guard is off while the hand
-  holds the tool), 13.0 N in the velocity pass; the final replay inserts
-  the tip 32.3 mm deep (at most 36.9 mm on the way), 0.5 mm off the axis
-  (against a wall), at most 2.4 N, in 9.9 s (the policy's tau is 5 s).
-  Also inserted (other runs): noise seed 2 (2.9 N); a larger displacement
-  of the grasp, 12 mm and 6 deg (20 mm at the tip; 15.0 -> 3.1 mm RMS,
-  30.1 mm deep, 3.3 N); with d'' (2.3 N), its noise seed 1 (2.6 N), kappa
-  0.8 (1.8 N) and the larger displacement (9.3 N).
-  Simulated 74 s in 56-100 s of wall time (realtime factor 0.7-1.3 on the
-  shared 2-core machine).
-* **Open.** (1) Speed: realtime factor 0.7-1.3, against the >= 5x
-  wanted; per 1 ms tick the Python systems cost about 0.7 ms (cProfile of
-  a one-pass session: the operator's wrench computed twice per tick, once
-  for each output, 7.3 s of 30 s; the impedance controller 5.6 s; the
-  drive, sensor and point-wrench applier 3 s; the plant and SceneGraph in
-  C++ 8 s).  (2) More passes do not lower the error further (above).
-  (3) The end pose stays 5 mm off: the replay leans the peg against a
-  wall (0.5 mm off the axis, 2.6 N at 500 N/m), which a stricter success
-  criterion (a centred peg) would fail.
-* **Contact force** in the metrics: the sensor's force minus the hand's
-  (the operator's wrench acts on the peg, so the sensor reads both); the
-  peg's inertial load (< 0.5 N) stays in.
-
-``metrics.json`` (:func:`run_panda_pih`):
-
-* ``initial_attempt``: the policy before refinement, autonomous:
-  ``tripped``, ``stop_progress``, ``depth_m`` (depth of the actual tip
-  below the entry at the end, negative above it), ``max_force_N``,
-  ``duration_s``.
-* ``passes``: entry 0 the policy before refinement, then one per pass:
-  ``position_rms_m``, ``position_max_m``, ``orientation_rms_rad``,
-  ``orientation_max_rad``, ``end_position_error_m``,
-  ``end_orientation_error_rad`` (the policy's path against the intended
-  path, :func:`~kinrefine.diagrams.point_refinement.policy_error`), and for
-  passes ``max_force_N`` (contact), ``duration_s``, ``realtime_factor``.
-* ``velocity_pass``: ``speed_profile_rms_relative_error``,
-  ``duration_s``, ``replay_duration_s`` (of the speed-profiled policy,
-  kinematic), ``max_force_N``, ``realtime_factor``.
-* ``final_replay``: ``depth_m`` (the actual tip below the entry at the
-  end), ``required_depth_m`` (insertion depth minus tolerance),
-  ``lateral_offset_m`` (the tip from the hole's axis), ``max_force_N``,
-  ``force_limit_N``, ``tripped``, ``success``, ``duration_s``,
-  ``realtime_factor``.
-* ``simulation``: simulated and wall time, realtime factor.
+Decisions, findings and the ``metrics.json`` keys: ``docs/experiments/panda-pih.md``.
 """
 
 from __future__ import annotations
@@ -204,9 +56,14 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
+from kinrefine.diagrams.path_plots import (
+    draw_bore_section,
+    draw_policy_paths,
+    pass_policies,
+)
 from kinrefine.diagrams.point_refinement import (
-    _speed_profile_from_logs,
     policy_error,
+    speed_profile_from_logs,
     write_metrics,
 )
 from kinrefine.diagrams.scenario_files import (
@@ -713,7 +570,9 @@ def solve_start_configuration(station: PandaStation, plant_context) -> np.ndarra
     )
 
 
-def _start(station: PandaStation) -> StationRun:
+def start_run(station: PandaStation) -> StationRun:
+    """The station in a fresh Simulator at the start configuration, ready
+    for a session or a replay."""
     return start_station(station, solve_start_configuration)
 
 
@@ -754,7 +613,7 @@ def run_panda_pih(
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
     station = make_panda_station(dmp, scenario)
-    run = _start(station)
+    run = start_run(station)
     wall_start = time.perf_counter()
 
     attempt = run_autonomously(
@@ -827,7 +686,7 @@ def run_panda_pih(
     final = refined
     velocity_metrics = None
     if velocity_started is not None:
-        final, velocity_metrics = _speed_profile_from_logs(
+        final, velocity_metrics = speed_profile_from_logs(
             refined, logs, velocity_started, scenario
         )
         phases["velocity"] = (velocity_started, session_end)
@@ -911,7 +770,7 @@ def replay_policy(
     """
     quiet = dataclasses.replace(scenario, passes=[], velocity_profile=[])
     station = make_panda_station(policy, quiet, hole_for=hole_for)
-    run = _start(station)
+    run = start_run(station)
     outcome = run_autonomously(
         run, 3.0 * policy.tau, chunk=0.02, settle_s=AUTONOMOUS_SETTLE_S
     )
@@ -1013,14 +872,11 @@ def write_outputs(result: PandaPihResult, out) -> list[Path]:
 
 def plot_panda_paths(result: PandaPihResult, path_without_suffix) -> list[Path]:
     """Original and refined positional paths of E, the intended one, the hole."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.refinement_plots import (
-        draw_bore_section,
-        draw_policy_paths,
-        pass_policies,
-    )
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 
     scenario = result.metrics["scenario"]
     side = 0.03 + scenario["clearance_m"]
@@ -1049,9 +905,11 @@ def plot_panda_paths(result: PandaPihResult, path_without_suffix) -> list[Path]:
 
 def plot_panda_signals(result: PandaPihResult, path_without_suffix) -> list[Path]:
     """Contact force, nu and progress over the session and the replay."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 
     limit = result.metrics["scenario"]["force_limit_N"]
     with paper_style():

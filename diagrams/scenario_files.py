@@ -31,11 +31,13 @@ Tuples: ``yaml_load_typed`` has no tuple type, so a field annotated
 ``tuple`` whose default is a tuple of numbers, as ``ImpedanceGains``'s) is
 read as a YAML list of numbers and handed back to the dataclass as a tuple.
 
-A new kind of scenario is one more entry in :data:`SCENARIO_KINDS`; the
+A new kind of scenario is one more entry in
+:data:`~kinrefine.diagrams.scenario_registry.SCENARIOS`; the
 validation helpers (:func:`check_number`, :func:`check_passes`, ...) give
 its dataclass messages that start with the field's name.
-:func:`write_shipped_scenario` writes a kind's defaults as a commented
-file (how ``models/scenarios/ur10_assembly.yaml`` is made).
+:func:`~kinrefine.diagrams.scenario_comments.write_shipped_scenario`
+writes a kind's defaults as a commented file (how
+``models/scenarios/ur10_assembly.yaml`` is made).
 """
 
 from __future__ import annotations
@@ -57,15 +59,12 @@ from pathlib import Path
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
 from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
-from kinrefine.systems.files import atomic_write_text
+from kinrefine.diagrams.scenario_registry import SCENARIOS
+from kinrefine.models.files import atomic_write_text
 from kinrefine.systems.yaml_limits import MAX_BYTES, YamlLimitError, check_yaml_text
 
 SCENARIO_KINDS = {
-    "point": "kinrefine.diagrams.point_refinement:PointScenario",
-    "panda-pih": "kinrefine.diagrams.panda_refinement:PandaPihScenario",
-    "panda-grinding": "kinrefine.diagrams.panda_grinding:PandaGrindingScenario",
-    "ur10-assembly": "kinrefine.diagrams.ur10_assembly:Ur10AssemblyScenario",
-    "dual-lwr-poles": "kinrefine.diagrams.dual_lwr:DualLwrPolesScenario",
+    entry.name: f"{entry.module}:{entry.class_name}" for entry in SCENARIOS
 }
 """Scenario kind (top-level key of a file, ``kinrefine simulate`` name) ->
 ``module:dataclass`` of its scenario, imported when a file of that kind is
@@ -273,23 +272,6 @@ def format_scenario(scenario, comments=None, header: str = "") -> str:
     if unused:
         raise ValueError(f"comments for keys {kind} has not: {sorted(unused)}")
     return "\n".join(lines) + "\n"
-
-
-def write_shipped_scenario(kind: str, folder=None) -> Path:
-    """Write the defaults of scenario ``kind`` as its shipped, commented file.
-
-    The comments and the header come from
-    :mod:`kinrefine.diagrams.scenario_comments`; ``folder`` defaults to the
-    installed ``models/scenarios/``.  For a kind whose defaults still move
-    (``ur10-assembly``): after a change of the dataclass, regenerate with
-    ``python -m kinrefine.diagrams.scenario_comments ur10-assembly``.
-    """
-    from kinrefine.diagrams.scenario_comments import COMMENTS, HEADERS, file_stem
-
-    if folder is None:
-        folder = Path(str(importlib.resources.files("kinrefine.models"))) / "scenarios"
-    text = format_scenario(scenario_schema(kind)(), COMMENTS[kind], HEADERS[kind])
-    return atomic_write_text(Path(folder) / f"{file_stem(kind)}.yaml", text)
 
 
 _COMMENT_COLUMN = 33
@@ -708,5 +690,4 @@ __all__ = [
     "scenario_kind",
     "scenario_schema",
     "shipped_scenarios",
-    "write_shipped_scenario",
 ]

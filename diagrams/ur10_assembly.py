@@ -1,18 +1,5 @@
 """The UR10 actuator assembly (Section IV, experiment 3): ``ur10-assembly``.
 
-STATUS: the success metric is met on defaults (``final_replay.success``:
-replay depth 29.8 mm of 30 +- 1, peak contact 18.2 N under the 30 N
-guard, contact stable), with the part on a compliant wrist (a
-remote-centre-compliance device, "The compliant wrist" below) and the
-contact kappa at 0.05 (the pass plan unchanged); the entry pass leaves
-the entry 0.33 mm off the bore's axis.  The bore below progress 0.9
-(15-30 mm deep) stays ~3 mm off: the device takes it with ~15 N of wall
-force ("Findings", "With the compliant wrist").  Without the device
-(``compliant_wrist`` off) it is not met: the guided passes teach the
-entry (0.18 mm) but the bore below it stays 0.9-3.5 mm off and the stiff
-arm jams the part there (replay 11.5 mm deep, 33.6 N; "Findings",
-"Rigid part", "Bore passes").
-
 The station (:func:`make_ur10_station`): a MultibodyPlant (1 ms) and
 SceneGraph with the UR10 (:func:`~kinrefine.models.ur10.add_ur10`) under
 :func:`~kinrefine.systems.stiff_arm.make_stiff_arm` (differential IK at E,
@@ -30,372 +17,8 @@ sensor reads the push), and the
 :class:`~kinrefine.systems.autonomous_drive.AutonomousDrive` with the force
 guard for autonomous execution.
 
-Decisions:
-
-* **The compliant wrist** (``compliant_wrist``, on): industrial
-  peg-in-hole with stiff position-controlled arms puts a passive
-  remote-centre-compliance (RCC) device between the flange (here: the F/T
-  sensor) and the gripper: laterally soft, axially stiff, turning about a
-  centre near the part's tip, so that a lateral force at the tip
-  translates the part and a moment about the tip turns it (Whitney,
-  "Quasi-static assembly of compliantly supported rigid parts", ASME J.
-  Dyn. Syst. Meas. Control 104(1), 65-77, 1982; Watson's RCC patent, US
-  4,098,001, 1978; products: ATI Industrial Automation's compensators,
-  "Compensator 9116 Series 000, 100, and 200 and 9115 Series 400
-  Installation and Operation Manual", doc. 9610-15-1000-04, 2005).  The
-  paper's "stiff in all directions" is the robot; such a device is part of
-  the tool.  Model (:func:`add_compliant_part`): the part is its own body
-  under the peg's (which now stands for the sensor-side plate and the
-  gripper), joined by prismatic x, prismatic y, revolute x, revolute y at
-  the compliance centre (E, the part's tip), each with a spring and a
-  damper (PrismaticSpring / RevoluteSpring, joint damping); axial and
-  torsional directions rigid (an RCC's axial stiffness is orders above
-  its lateral one).  Values: lateral ``wrist_lateral_stiffness`` = 5e3
-  N/m, in the 1e3-1e4 N/m of such devices (exact catalogue figures of a
-  model were not at hand: take the chosen device's datasheet values when
-  known); rotational 50 N m/rad, i.e. k_theta / k_x = (0.1 m)^2, the
-  ratio of a device whose elastic elements sit ~0.1 m above the centre
-  (Whitney's l^2 = k_theta / k_x), as for a part held 80 mm below the
-  gripper; damping 20 N s/m and 0.1 N m s/rad, damping ratio ~0.3 of the
-  25 Hz lateral and 53 Hz rotational modes with the 0.2 kg part
-  (``part_mass_kg``; elastomer pads damp less, ~0.05-0.15: a choice
-  for a quiet simulation, not a datasheet value).  Both modes are far
-  below the 1 ms step's limit (explicit springs, implicit joint damping).
-  No travel stop is modelled: the largest deflection measured on
-  defaults is 3.1 mm (replay), which the chosen device's travel must
-  cover; RCC devices are commonly quoted with a lateral travel of about
-  +-2.5 mm, so this housing offset (3.6 mm) is at or beyond the travel
-  of many (a device with more travel, or a smaller offset).  The hand
-  acts on the peg's body at E, above the device (it holds the tool, not
-  the part); the sensor, above the device too, reads
-  the wall force through its springs.  The controller's model (the stiff
-  arm rebuilds the tool by kind) is the peg only, so it lacks the part's
-  0.2 kg at E: ~2 N of gravity it does not feed forward, a static sag of
-  2 N / 1.5e5 N/m = 13 um.  The sensor's load compensation takes the
-  whole payload (:func:`sensor_tool`: peg plus part at zero deflection,
-  as a real cell identifies the payload under its sensor); measured at
-  the start pose |f| < 0.04 N, during the free approach |f| <= 0.7 N
-  (the part's inertia on its springs; the phase controller's deadband
-  is 1 N).  The part is kept off the peg's box and the arm's links
-  (bodies joined through the device's links are not adjacent, so
-  SceneGraph would let them collide); the peg's box stays excluded from
-  the housing (:func:`peg_geometries`), the part is not.
-* **The part.**  tools.py has no cylindrical part and the stiff arm's
-  controller plant rebuilds the tool by kind, so the part is a geometry
-  (a chamfered prism, below; a Cylinder with ``part_chamfer_m`` = 0) of
-  radius :data:`~kinrefine.models.environments.ACTUATOR_RADIUS` (length 80 mm),
-  its end face at E: on its own body under the compliant wrist (above),
-  or, with ``compliant_wrist`` off, registered on the peg's body with the
-  peg's box excluded from collisions with the housing: the controller's
-  model and the sensor's load compensation then stay exact (the 0.19 kg
-  of the peg stand for the part's mass).
-* **Variant (b)'s F_T** is the sensor's reading moved to E
-  (:class:`~kinrefine.systems.tcp_signals.SensorWrenchAtTcp`): hand plus
-  contact, as on the real cell; the drive adds its virtual push to it.
-* **The policy**: the bundled approach
-  (:func:`~kinrefine.models.demonstrations.peg_in_hole_approach`) shifted
-  so that it ends ``insertion_depth_m`` below the nominal entry H0 in the
-  UR10's workspace.  The housing is displaced by ``housing_offset_m``
-  (3 mm, -2 mm: 3.6 mm, twelve times the 0.3 mm clearance), so the part
-  lands on the rim.
-* **The part's chamfer** (``part_chamfer_m``, 2 mm at 45 degrees): the
-  part is a 48-sided convex prism (vertices on the radius) whose tip edge
-  is chamfered, as the lead-in of a real actuator tube.  It catches a
-  lateral error up to chamfer + clearance = 2.3 mm; the housing's 3.6 mm
-  offset stays beyond it, so the attempt still lands flat on the rim
-  (stop at progress 0.877, 0.9 mm above the entry, as without it).
-* **The operator's button** (Section IV: K_l, k1, k2 set by a button at
-  the wrist) and the gain schedule (:func:`scheduled_gain`, set every
-  ``gain_period_s`` = 10 ms by the session loop): below
-  ``button_release_progress`` (0.87, 4 mm above the entry) the free-space
-  K_l, kappa ``free_space_learning_fraction`` = 0.5 against the hand's
-  800 N/m, times min(|nu|, 1); beyond it the contact K_l, kappa
-  ``learning_fraction`` = 0.05 against the contact's effective stiffness
-  (:func:`effective_contact_stiffness`: the wall in series with the
-  compliant wrist and the arm, 4.4e3 N/m; 3.8e4 N/m without the device).
-  With the device the same kappa means a K_l 8.6 times larger than on
-  the rigid part, and the contact learning overshoots: it credits the
-  wall force to the kernels that set the pose up to ~0.08 earlier in
-  progress, where no contact is measured any more, so the entry (0.85-0.9)
-  is corrected past the bore's axis (signed errors in "Findings", "With
-  the compliant wrist").  Measured on the default plan, entry error
-  (progress 0.88) after the entry pass and the replay's peak: kappa 1.0:
-  1.57 mm, tripped at 43 N; 0.2: 1.63 mm (overshot), 19.3 N; 0.1: 0.90 mm,
-  22.0 N; 0.05: 0.33 mm, 18.2 N; 0.025: 0.13 mm (0.9: 0.78 mm), 18.7 N;
-  all four inserted 29.8 mm.  At 0.05 the force part of K_l is half
-  the rigid defaults' (kappa / k: 0.05 / 4.4e3 N/m against 1.0 / 3.8e4
-  N/m).  Rigid, kappa 1.0 was taken rather than 0.3: the chamfer's
-  lateral push is learned only while the phase moves onto it,
-  a few hundred ticks per approach, and at 0.3 the entry error fell by
-  ~0.87 per approach (below); measured at 1.0, 4 approaches took it 2.02
-  -> 0.18-0.34 mm, the contact stable.  Why |nu|: the
-  stability analysis (:mod:`~kinrefine.systems.gain_scheduler`, closed
-  form (d)) puts the critical K_l nearly proportional to |nu|; at turns nu
-  passes through 0 while the RLS gain is high (P is reset at every sign
-  change).  Its worst case (rho at a reset) gives kappa* = 0.012 at 800
-  N/m and nu = 0.5 and 0.015 at 3.8e4 N/m; the real stack learns stably
-  far above that (rho falls as 1 / samples within a kernel's visit), so
-  the worst case with a margin would not learn at all: measured, the
-  free-space gain kappa = 0.5 x |nu| learns 3.6 -> 0.12 mm at progress
-  0.8 in two passes, monotonically.
-* **Phase gains**: k1 = 0.03 /N (a third of the default) and
-  ``reversal_threshold`` 0.5 (the default 0.05, previously 0.2): a reversal
-  needs a net push of 17.7 N against the running direction.  The contact's
-  upward push must then exceed the operator's push by that much to turn
-  the CDMP, which it does not on the rim: no chatter, no resynchronisation
-  (measured before the fix of "Findings": 28.4 N steady for 40 s on the
-  rim, 0 reversals; with 0.2, 75 reversals a second).  The price: the
-  operator reverses only with a lead above ~0.09 (push_gain 200 N per
-  unit progress), so every turn of the plan is at least 0.1 in progress
-  away from where the robot is; and on the chamfer the push and the
-  contact balance anywhere in that 17.7 N band with nu = 0.
-* **The pass plan** (``passes``; (to, speed) or (to, speed, dwell)):
-  two passes over the hover and the descent above the housing, back to
-  0.7 and down to 0.875 (2 mm above the entry), the last leg slow (0.04
-  /s) so the robot arrives without overshooting into the rim; then the
-  entry pass: an operator who feels the rim does not keep pushing down
-  (a push at rest teaches nothing, see "Findings") but backs off and comes
-  again: four times down toward 0.95 (onto the chamfer, pressing with
-  the hand's lead, ~14 N, until the hand's patience of 2 s ends) and back
-  up to 0.78, then once toward 0.98 (~20 N) and back to 0.8, each
-  approach learning the lateral offset above the entry from the hand and,
-  on the chamfer, from the contact.  With the compliant wrist the part
-  slides off the chamfer into the bore on these approaches (to progress
-  ~0.93, 10-15 mm deep, 15 N peak), so the entry pass also teaches the
-  bore's upper part; the plan is the rigid part's, unchanged.  The
-  lateral transfer (progress 0.3-0.7) is left out: turning at 0.6 made
-  its error grow (3.2 -> 4.2 mm over two passes at
-  kappa 0.2), part of the offset there lying along the path, where d' of
-  eq (22) sees nothing.
-* **Orientation in contact** (``contact_learns_orientation``, on): the
-  moment of d' in contact is mostly the lateral wall force times its
-  lever, which the force channel learns too; learned as a rotation it
-  tilts the part (0.011 rad after the default entry pass; 0.047 rad, 2.7
-  degrees, after a push 12 mm into the bore, which jams a 40 mm part in a
-  0.3 mm clearance).  Off, the default plan's replay went less deep (3.2
-  against 11.5 mm, one run each; see "Findings"), so it stays on.
-* **Contact force** in the metrics: the plant's point-contact forces on
-  the part's body (:class:`~kinrefine.systems.tcp_signals.ContactForceOnBody`;
-  the peg's body with the rigid part).  ``wrist_deflection_max_m`` per
-  pass and in the replay: the device's largest lateral deflection.
-* **Stability criterion** (:func:`contact_oscillation`): the RMS of the
-  contact force's fast part (minus a 50 ms moving average) in 0.1 s
-  windows in contact stays below 2 N and does not grow.
-
-Findings (measured on the 2-core machine, shared; the harness of the
-runs was the session loop of :func:`run_ur10_assembly`).
-
-With the compliant wrist (the defaults):
-
-* Defaults (``kinrefine simulate ur10-assembly``; kappa 0.05 in contact,
-  the rigid part's pass plan): the attempt trips at progress 0.878, 0.6
-  mm above the entry, 69 N (rigid: 122-135 N).  Lateral error [mm] at
-  progress 0.8 / 0.85 / 0.87 / 0.88 (entry) / 0.9 / 0.95 / 1.0 after pass
-  2: 0.11 / 1.01 / 1.69 / 2.03 / 2.61 / 3.46 / 3.60 (the free-space
-  passes touch nothing: as rigid); after the entry pass: 0.15 / 0.24 /
-  0.37 / 0.33 / 0.24 / 2.96 / 3.48.  Entry pass: 15.4 N peak, 11
-  reversals in 72.6 s (the operator's turns), fast-part RMS 1.37 N max
-  over 275 windows, growth 0.22: stable.  Replay: 29.8 mm deep, 18.2 N
-  peak, not tripped, stable (1.29 N, growth 0.01): success.  The device
-  deflects up to 3.0 mm: the bore below 0.9 is not taught (2.96-3.48 mm)
-  and the walls guide the part there with ~15 N through the device
-  (friction ~4.5 N), which the rigid arm met with 60-110 N.  106 s
-  simulated in 98-102 s (realtime factor ~1.05).
-* Without the entry pass the device alone suffices: the two free-space
-  passes leave the entry 2.03 mm off, inside the chamfer's 2.3 mm capture,
-  and the replay inserts 29.7 mm at 20.7 N (three free passes: entry
-  1.68 mm, 29.8 mm, 18.2 N).  The entry pass brings the entry into the
-  clearance, so the part no longer lands on the chamfer's edge.
-* The contact gain on the default plan (entry error at 0.88, replay):
-  kappa 1.0 (the rigid default): 1.57 mm (0.8 spoiled to 1.04 mm),
-  tripped on the chamfer, 5.9 mm deep, 43.2 N impact spike; 0.2: 1.63 mm
-  (overshot), 29.8 mm, 19.3 N; 0.1: 0.90 mm, 29.8 mm, 22.0 N; 0.05
-  (default): 0.33 mm, 29.8 mm, 18.2 N; 0.025: 0.13 mm (0.9: 0.78 mm),
-  29.8 mm, 18.7 N.  Measuring the signed error shows why the larger
-  gains fail: the entry is corrected *past* the bore's axis (kappa 0.2
-  at 0.88: target minus path (+1.66, -1.12) mm after pass 2, (-1.34,
-  +0.93) mm after the entry pass).
-* Bore passes (after the two free-space passes; 0.85 -> 1.0 at 0.03 /s,
-  back to 0.8 at 0.1 /s): the walls teach the bore as the phase runs
-  through it (kappa 1.0: 0.95 / 1.0 from 3.46 / 3.60 to 0.28 / 0.36 mm),
-  but the same overshoot spoils the path above: 0.8 at 3.0 mm (signed
-  (-2.44, +1.75)), the entry 1.73 mm; replay 13.2 mm, tripped at 31.2 N.
-  Followed by a free-space pass: entry 2.55 mm, replay on the chamfer
-  (34.9 N).  kappa 0.3: entry 2.44 mm (overshot), replay on the rim (37
-  N).  kappa 1.0 times min(|nu|, 1): 0.88 at 4.26 mm (overshot), rim (80
-  N).  Sweeping the bore upwards slowly (down at 0.1 /s, up at 0.03 /s,
-  kappa 1.0): 0.8 at 8.3 mm, replay 15.1 mm, 30.4 N.  kappa 0.1: 0.84 /
-  0.5 / 1.74 / 3.35 mm at 0.88 / 0.9 / 0.95 / 1.0, replay 29.7 mm, 20.8 N
-  (success); a second such pass: 1.54 / 1.64 / 0.98 / 2.76 (the entry's
-  overshoot grows), replay 29.7 mm, 17.3 N (success).  So the learner
-  (the filtered regressor of eq 25, not changed here) can teach the bore
-  only gently; a pass plan that teaches the whole bore without spoiling
-  the entry was not found, and the device makes it unnecessary for the
-  success metric.
-
-Rigid part (``compliant_wrist`` off; everything below was measured
-before the device, when the defaults had kappa 1.0 in contact:
-"defaults" there mean those):
-
-* **The part did not touch the housing before** (fixed): the peg's
-  collision ids were read with GetCollisionGeometriesForBody *before* the
-  part was registered on the same body, and those ids refer into the
-  plant's vector, which the registration reallocated; the list then read
-  the part's id, so the filter excluded the part from the housing and the
-  peg's 30 mm box (corners at 21.2 mm, outside the 20.3 mm bore) sat on
-  the rim (probe: at 0.46 mm off the axis the box touched four wall tops
-  at 0.13 mm below the entry, where the chamfered part touches nothing).
-  :func:`peg_geometries` now reads the ids after the part and copies them
-  into the GeometrySet at once; a test checks the filter.  Every finding
-  below marked "(before the fix)" was measured with the box on the rim:
-  the chamfer never acted, and what looked like "stuck on the chamfer"
-  was the box.  Re-measured with the fix, the old defaults (four
-  approaches to 0.9, kappa 0.3 in contact): entry error 0.98 mm as
-  before, entry pass 5.8 N peak (the part rests 0.5-1.2 mm into the
-  chamfer at the hand's ~4 N push), replay 1.1 mm into the entry, trips at
-  82.8 N.
-* Realtime factor 0.4-1.1 (0.5-0.9 typical; lower while other jobs run):
-  C++ plant, IK QP and inverse dynamics ~0.5 ms per step, the Python
-  systems the rest.  No resynchronisation storms on defaults.
-* The attempt trips the 30 N guard at progress 0.877, 0.9 mm above the
-  entry (the rim), with a 122-135 N impact peak: the stiff arm's 10 ms
-  lag at ~0.1 m/s against 3.8e4 N/m.  The contact's upward push then
-  drives nu negative (eq 18 reads the contact wrench) and the policy backs
-  off to zero force.
-* Free-space learning.  The earlier "weak learning" (3.6 -> 3.4 mm at
-  0.85) was the button: the contact kappa (0.05 against 800 N/m) applied
-  from progress 0.8, i.e. over the whole descent.  With the free-space
-  gain down to 0.87, lateral error of the refined policy after passes 1
-  and 2 [mm] (progress: 0.7, 0.8, 0.85, 0.87, 0.88, 0.9, 0.95):
-  kappa 0.5 x |nu|: 0.41, 0.24, 1.20, 2.04, 2.41, 2.97, 3.53 and
-  0.52, 0.12, 1.01, 1.69, 2.03, 2.61, 3.46; constant kappa 0.5 (turning
-  at 0.6 and 0.86): 0.8 mm 3.38 -> 0.59, 0.85 mm 2.40 -> 0.42, but 0.6
-  3.2 -> 7.0 mm (growing at the turn).  The error *below* the last turn
-  is the problem: the part's position at progress s is set by the forcing
-  up to ~0.08 earlier (the transformation system's lag), and the operator
-  cannot guide below the entry before the part is in the bore, so at the
-  entry (0.88) the error stays ~2 mm and it grows to 3.5 mm at the
-  insertion depth, which only contact can teach.
-* In contact the stiff robot cannot learn with the phase at rest (before
-  the fix; still so after it, on the chamfer's edge).  On the
-  chamfer or the rim the operator's push and the contact's balance; with
-  the reversal hysteresis nu is held at exactly 0, the learner is gated
-  (rls_learner: learning needs nu != 0) and, more fundamentally, the
-  CDMP's transformation system runs in scaled time nu / tau, so a learned
-  forcing would not reach the pose anyway.  Measured: 28.4 N for 40 s,
-  the lateral contact force never learned away.  Only phase motion
-  (approach, back off, approach: deliberate turns) teaches in contact.
-* Defaults (``kinrefine simulate ur10-assembly``; kappa 1.0 in contact,
-  four approaches toward 0.95 and one toward 0.98): lateral error at
-  progress 0.8 / 0.85 / 0.87 / 0.88 (entry) / 0.9 / 0.95 / 1.0 [mm] after
-  pass 2: 0.13 / 1.02 / 1.69 / 2.02 / 2.60 / 3.46 / 3.60; after the entry
-  pass: 0.05 / 0.04 / 0.04 / 0.18 / 0.88 / 3.34 / 3.55.  Position RMS 2.58
-  -> 1.99 -> 1.95 -> 1.86 mm.  Entry pass: peak contact 29.2 N, 11
-  reversals in 72 s (the operator's turns), fast-part RMS 0.41 N max over
-  260 windows, but growth 6.65 (last window over first: both at noise
-  level, the first 0.06 N), so :func:`contact_oscillation` calls the
-  session's contact not stable although nothing chatters.  Replay: the
-  chamfer catches the part, it enters 11.5 mm and jams on the bore's
-  untaught part (0.9: 0.88 mm, 0.95: 3.3 mm off; 0.3 mm clearance plus
-  the ~0.8 mm a 30 N wall force deflects): the guard trips at 33.6 N.
-  The same plan with contact_learns_orientation off: entry 0.34 mm, 0.9:
-  1.08 mm, replay 3.2 mm deep, trips at 31.9 N.  105 s simulated in
-  165-205 s (realtime factor 0.5-0.65 while two other sessions ran).
-* What blocks the bore.  (1) On the chamfer's lower edge the hand's push
-  and the contact balance within the reversal hysteresis, nu = 0 and
-  nothing is learned: with legs toward 0.98 or 1.0 the part stays at
-  progress 0.882-0.883, 1.6-2.3 mm into the entry, 0.5-0.9 mm off the
-  axis (the robot's slow-phase pose, not the nu = 1 rollout's 0.2-0.3
-  mm), at 20-37 N, for as long as the leg lasts (100 s: no change).
-  (2) When the part does go in (push_gain 300 N, legs toward 0.98: 12.6
-  and 15.5 mm deep at progress 0.90, 60-64 N of wall force) the walls
-  teach the bore (0.9: 0.39 and 0.84 mm after), but the filtered
-  regressor credits the wall force to the kernels that set the pose
-  there, up to ~0.08 earlier, i.e. the entry's: the entry error rose
-  0.2-0.4 -> 0.85-1.21 mm and the replay landed on the rim (depth 0,
-  119-127 N).  Teaching 0.9-1.0 needs the phase to run through the bore
-  with nu > 0 without re-teaching the entry; not found.
-* **Bore passes** (measured after the defaults' entry pass, on a
-  continuation harness: a fresh station whose initial policy is the
-  default session's refined one, the intended path still made from the
-  original policy, the attempt then being the default replay; one extra
-  pass, then the replay; not a code path of this module).  The default
-  session itself reproduced the numbers above (0.88 / 0.9 / 0.95 / 1.0: 0.18 /
-  0.88 / 3.34 / 3.55 mm, replay 11.5 mm, 33.6 N; 105 s simulated in 116
-  s).  Lateral error [mm] at progress 0.88 / 0.9 / 0.95 after the extra
-  pass, replay depth and peak:
-
-  - legs 0.93, 0.89, 0.96, 0.9, 1.0 (dwell 3 s), push_gain 300, the
-    contact gain not following nu, contact_learns_orientation off: the
-    part stalls at progress 0.894-0.911 (28-85 N); the turns inside the
-    bore never happen (a lead of 0.005 pushes 1.5 N, far inside the 17.7
-    N reversal band); with the phase nearly at rest the learner winds up:
-    10.2 / 8.8 / 0.41, the replay on the rim (157 N).
-  - the same with the kernel regressor (eq 25 as written; legs from 0.8
-    toward 0.95, 0.97, 1.0): every approach stalls at 0.90 (37-73 N);
-    1.66 / 0.49 / 2.49 (0.85: 3.19), replay on the rim (92 N).
-  - filtered regressor (those legs), the contact gain times min(|nu|,
-    1), push_gain 500: the entry is kept, but in the bore nu is ~0.02
-    and nothing is learned: 0.05 / 0.82 / 3.51, replay 13.4 mm, 34.6 N.
-  - the contact gain times min(|nu| / 0.1, 1) (a patched
-    scheduled_gain, no option of the scenario; the same legs): 0.75 / 0.16
-    / 3.10; the replay trips on the chamfer (0.7 mm deep, 125 N).  So an
-    entry error of 0.75 mm, well inside the chamfer's 2.3 mm capture,
-    already fails: the replay meets the chamfer at ~0.1 m/s and the impact
-    passes 30 N.  The replay needs the entry inside the clearance, not
-    inside the capture.  Entry approaches after it with that gain and
-    push_gain 500 park on the chamfer at 0.881 with nu = 0 at 57 N for 60
-    s.
-  - then the default entry approaches (four toward 0.95, push_gain 200,
-    the default gains): 0.36 / 0.60 / 3.67, replay 16.4 mm (the deepest
-    measured), 35.9 N, fast-part RMS 2.11 N.  Another such bore pass and
-    entry pass: 0.61 / 0.34 / 3.36 (replay on the rim, 137 N), then 0.69
-    / 0.11 / 3.18 (rim, 142 N): alternating does not converge, the entry
-    drifts and the bore at 0.95 hardly moves.
-  - reversal_threshold 0.2 (a 6.7 N band; first measured after the fix),
-    the gain times min(|nu| / 0.1, 1), push_gain 300, legs 0.93, 0.895,
-    0.95, 0.9, 0.97, 0.9, 1.0: the turns still do not happen in the bore
-    (the robot, stalled, is within the tolerance of each turn when its leg
-    begins; progress 0.883 -> 0.905 monotonically); 0.13 / 0.58 / 3.27,
-    replay 15.0 mm, 36.2 N.  With min(|nu| / 0.03, 1), push_gain 500, two
-    legs toward 1.0: the first reaches 0.915 (110 N, the deepest guided),
-    the second parks on the chamfer at 0.879 with nu = 0 at 46 N for 50 s;
-    replay on the rim (146 N).
-  - alpha_z 96 instead of 48 (the transformation system's lag halved;
-    defaults otherwise): 0.32 / 1.01 / 3.48, replay 9.2 mm, 33.8 N.
-
-  No guided pass got the part below progress 0.915 (~17 mm); the error
-  at 0.95-1.0 (26-30 mm deep) stays the housing's offset.  The loop that
-  blocks it: in the bore the phase advances only when the hand's push
-  beats the wall's friction (mu 0.3; 60-110 N of contact force), which falls
-  only when the policy's lateral pose is corrected, and a learned
-  correction reaches the pose only as the phase advances (scaled time,
-  "In contact the stiff robot cannot learn with the phase at rest"):
-  learning at the stalled phase either winds up (full gain) or is nil
-  (gain following nu), and the end pose cannot be pressed on because
-  the part never gets there.  A scheduled gain helps only in between (a
-  few mm of replay depth per bore pass at best); what is missing is a
-  correction that acts on the pose at once (not in the paper's method).
-* Not tried after the fix: a minimum interval between reversals and k1
-  scheduled lower in contact (reversal_threshold 0.2: "Bore passes").
-  Both act on chatter of the tangential loop, and with the fix no plan
-  above chattered (0-1 reversals per 1.5 s, the operator's turns;
-  fast-part RMS <= 1.8 N); k1 does not change the force balance of (1).
-* Nine approaches to 0.9 instead of four (before the fix): entry error
-  0.53 mm (0.85: 0.11, 0.87: 0.29, 0.9: 1.45 mm), still falling about
-  geometrically; 16.5 N peak, stable (228 windows), 19 reversals in 97.6
-  s; 130 s simulated in 119 s.  The replay tripped on the rim (133 N).
-* Passes pressing deeper (before the fix: to 0.92, 0.95, 1.0 with
-  wiggles) ran for over 600 s of wall time without finishing; with nine
-  approaches and legs to 0.95 and 1.0 the box sat on the rim at 27 N for
-  70 s (nu = 0, no reversal).
-* With k1 = 0.1 /N (before the fix; turns of 0.04 possible at reversal
-  0.5) the operator can wiggle at the entry (to 0.9, back to 0.86, three
-  times): the first approaches press 38 N with 6-9 reversals each, the
-  later ones chatter (40 reversals a second, 70-110 N) as the learned
-  forcing winds up: the tangential loop (stiff contact, k1 x k_eff x path
-  speed ~ 370 /s against the arm's 10 ms lag), as the paper's "similar
-  issue ... in the tangential direction" says.  Not re-measured.
+Status, decisions and findings (with their commands):
+``docs/experiments/ur10-assembly.md``.
 """
 
 from __future__ import annotations
@@ -431,6 +54,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes, run_pass_plan
+from kinrefine.diagrams.path_plots import (
+    draw_bore_section,
+    draw_policy_paths,
+    pass_policies,
+)
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
 from kinrefine.diagrams.scenario_files import (
     check_integer,
@@ -1144,7 +772,9 @@ def solve_start_configuration(station: Ur10Station, plant_context) -> np.ndarray
     )
 
 
-def _start(station: Ur10Station) -> StationRun:
+def start_run(station: Ur10Station) -> StationRun:
+    """The station in a fresh Simulator at the start configuration, ready
+    for a session or a replay."""
     return start_station(station, solve_start_configuration)
 
 
@@ -1251,7 +881,7 @@ def run_ur10_assembly(
     scenario = Ur10AssemblyScenario() if scenario is None else scenario
     dmp = fit_policy(scenario)
     station = make_ur10_station(dmp, scenario)
-    run = _start(station)
+    run = start_run(station)
     wall_start = time.perf_counter()
     attempt = _run_autonomously(run, max_time=1.5 * dmp.tau)
     snapshots = [
@@ -1452,7 +1082,7 @@ def replay_policy(
     """
     quiet = dataclasses.replace(scenario, passes=[])
     station = make_ur10_station(policy, quiet, target_for=target_for)
-    run = _start(station)
+    run = start_run(station)
     outcome = _run_autonomously(run, max_time=2.0 * policy.tau)
     logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
     times = logs["contact"].sample_times()
@@ -1500,14 +1130,11 @@ def plot_paths(result: Ur10AssemblyResult, path_without_suffix) -> list[Path]:
     and the band the part's axis fits in (the bore's clearance about its
     axis, from the entry to the bottom): the bore's walls themselves are
     20 mm off, outside the view."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.refinement_plots import (
-        draw_bore_section,
-        draw_policy_paths,
-        pass_policies,
-    )
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 
     centre = result.X_WH.translation()
     policies = pass_policies(result.initial_policy, result.snapshots)
@@ -1539,9 +1166,11 @@ def plot_paths(result: Ur10AssemblyResult, path_without_suffix) -> list[Path]:
 
 def plot_forces(result: Ur10AssemblyResult, path_without_suffix) -> list[Path]:
     """Contact force and progress over the session and the replay."""
+    # Lazy: matplotlib (under the style) takes longer to import than the
+    # scenario itself, and only the figures need it.
     import matplotlib.pyplot as plt
 
-    from kinrefine.analysis.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
+    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 
     limit = result.metrics["scenario"]["force_limit_N"]
     with paper_style():

@@ -29,7 +29,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from kinrefine.systems.files import atomic_write_text
+from kinrefine.models.files import atomic_write_text
 
 MANIFEST = "kinrefine-run.json"
 """Written last into a complete output folder: the command and its files."""

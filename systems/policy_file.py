@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kinrefine.models.files import atomic_write_text
 from kinrefine.systems.cdmp import (
     CartesianDmp,
     DirectionalDmp,
@@ -44,7 +45,6 @@ from kinrefine.systems.cdmp import (
     check_gains,
     check_policy,
 )
-from kinrefine.systems.files import atomic_write_text
 from kinrefine.systems.kernels import PhaseKernels
 
 FORMAT_NAME = "kinrefine-policy"

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from kinrefine.models.quaternions import rotation_angle_between
 from kinrefine.systems.cdmp import CartesianDmp
-from kinrefine.systems.quaternions import rotation_angle_between
 
 
 @dataclass(frozen=True)
@@ -60,10 +60,16 @@ class PathDeviation:
     orientation_max: float
 
 
+def nearest(points, reference):
+    """For each of ``points`` (K, 3), the distance to the nearest of
+    ``reference`` (M, 3) and that point's index: two arrays (K,)."""
+    return cKDTree(reference).query(points)
+
+
 def path_deviation(p, q, p_ref, q_ref) -> PathDeviation:
     """Deviation of the poses (p, q) from the densely sampled path (p_ref, q_ref)."""
-    distance, nearest = cKDTree(p_ref).query(p)
-    angle = rotation_angle_between(q, q_ref[nearest])
+    distance, index = nearest(p, p_ref)
+    angle = rotation_angle_between(q, q_ref[index])
     return PathDeviation(
         position_max=float(distance.max()), orientation_max=float(angle.max())
     )
