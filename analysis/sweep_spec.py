@@ -58,6 +58,7 @@ from kinrefine.diagrams.scenario_files import (
     resolve_scenario_path,
     scenario_from_document,
 )
+from kinrefine.systems.yaml_limits import YamlLimitError, check_yaml_text
 
 SPEC_KEYS = (
     "description",
@@ -144,11 +145,23 @@ def load_spec(path) -> SweepSpec:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no sweep spec {str(path)!r}")
+    return spec_from_document(_read_yaml(path, SweepSpecError), path)
+
+
+def _read_yaml(path: Path, error_type):
+    """The YAML document of ``path``, within the scenario files' limits (size,
+    alias expansion, depth, no duplicate keys) before anything parses it."""
     try:
-        document = yaml_load(filename=str(path))
+        text = path.read_bytes().decode("utf-8")
+        check_yaml_text(text, str(path))
+        return yaml_load(data=text)
+    except YamlLimitError as error:
+        raise error_type(str(error)) from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise error_type(f"{path}: cannot be read as UTF-8 text ({error})") from None
     except Exception as error:
-        raise SweepSpecError(f"{path}: not valid YAML: {error}") from error
-    return spec_from_document(document, path)
+        message = " ".join(str(error).split())
+        raise error_type(f"{path}: not valid YAML: {message}") from None
 
 
 def spec_from_document(document, path) -> SweepSpec:
@@ -326,7 +339,7 @@ def _base_document(name, path: Path, fail):
         raise fail(
             f"scenario: {error}; or a scenario kind ({', '.join(SCENARIO_KINDS)})"
         ) from None
-    document = yaml_load(filename=str(file))
+    document = _read_yaml(file, SweepSpecError)
     if not isinstance(document, dict) or len(document) != 1:
         raise fail(f"scenario: {file} is not a scenario file")
     (kind,) = document

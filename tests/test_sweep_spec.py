@@ -9,6 +9,7 @@ from kinrefine.analysis.sweep import classify_metrics, flatten_metrics
 from kinrefine.analysis.sweep_spec import (
     SweepSpecError,
     is_success,
+    load_spec,
     metric_value,
     select_runs,
     spec_from_document,
@@ -213,3 +214,20 @@ def test_t_interval_matches_the_table_quantile():
     assert mean == 1.0
     assert (low, high) == pytest.approx((1 - 12.706, 1 + 12.706), abs=5e-4)
     assert math.isnan(mean_interval([1.0])[1])
+
+
+def test_a_spec_file_is_held_to_the_scenario_files_yaml_limits(tmp_path):
+    # An alias bomb (9^11 nodes once expanded) is refused before it is
+    # expanded, and a duplicate key is named with its line.
+    lines = ["a0: &a0 [0.5, 0.2]"]
+    lines += [
+        f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 12)
+    ]
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text("\n".join([*lines, "scenario: point_a", "factors: {x: *a11}"]))
+    with pytest.raises(SweepSpecError, match=r"bomb\.yaml: .*more than 100000 nodes"):
+        load_spec(bomb)
+    twice = tmp_path / "twice.yaml"
+    twice.write_text("scenario: point_a\nseeds: 2\nseeds: 3\n")
+    with pytest.raises(SweepSpecError, match=r"twice\.yaml.*seeds"):
+        load_spec(twice)
