@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from default_metrics import as_written, differences, expected
 
 from kinrefine.diagrams.panda_refinement import (
     PandaPihScenario,
@@ -177,3 +178,10 @@ def test_the_replay_of_the_whole_session_stays_small(session):
     per_frame = (sizes[15.0] - sizes[5.0]) / (frames[15.0] - frames[5.0])
     assert 1e3 < per_frame < 4e3
     assert sizes[5.0] < 4e6 and sizes[15.0] < 7e6
+
+
+@pytest.mark.slow
+def test_the_default_metrics_are_the_fixture(session):
+    # tests/default_metrics.py: the CLI's metrics.json is the session's metrics.
+    rows = differences(as_written(session.metrics), expected("panda_pih"))
+    assert not rows, "the default metrics changed:\n" + "\n".join(rows)

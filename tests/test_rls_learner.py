@@ -284,7 +284,9 @@ def test_resynchronisation_covers_the_settling_after_tau(dmp):
 @pytest.mark.parametrize("regressor", ["filtered", "augmented"])
 def test_zero_gain_leaves_the_weights_exactly_unchanged(dmp, regressor):
     params = RlsParams(K_l=(0.0,) * 6, regressor=regressor)
-    learner, context, _, _ = _run(dmp, *PASSES, params)
+    # Forward, one turn, back: the property is exact at any length, so a
+    # third of PASSES keeps it in the fast lane.
+    learner, context, _, _ = _run(dmp, (0.0, 3.0), (1.0, -1.0), 6.0, params)
     np.testing.assert_array_equal(
         learner.GetOutputPort("weights").Eval(context), dmp.weights_vector()
     )
@@ -299,8 +301,10 @@ def test_no_covariance_wind_up_while_holding_still(dmp, regressor):
         gamma=1.0,
         regressor=regressor,
     )
-    # Forward to mid-path, hold 60 s, on to the end ...
-    with_idle = _run(dmp, (0.0, 2.5, 62.5), (1.0, 0.0, 1.0), 66.0, params)
+    # Forward to mid-path, hold 10 s, on to the end ...  (10 000 held ticks
+    # at lambda = 0.99 would wind P up by 0.99**-10000 ~ 1e43 unchecked: a
+    # longer hold tests nothing more.)
+    with_idle = _run(dmp, (0.0, 2.5, 12.5), (1.0, 0.0, 1.0), 16.0, params)
     # ... against the same pass without the pause.
     without = _run(dmp, (0.0,), (1.0,), 6.0, params)
     trace = with_idle[3]

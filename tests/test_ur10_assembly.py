@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 import pytest
+from default_metrics import as_written, differences, expected
 from pydrake.math import RigidTransform, RotationMatrix
 
 from kinrefine.diagrams.ur10_assembly import (
@@ -298,3 +299,10 @@ def test_the_default_entry_pass_teaches_the_entry(default_session):
     assert entry["max_force_N"] < SHORT.force_limit_N
     assert entry["stability"]["amplitude_max_N"] < 2.0
     assert entry["resynchronisations"] <= 14
+
+
+@pytest.mark.slow
+def test_the_default_metrics_are_the_fixture(default_session):
+    # tests/default_metrics.py: the CLI's metrics.json is the session's metrics.
+    rows = differences(as_written(default_session.metrics), expected("ur10_assembly"))
+    assert not rows, "the default metrics changed:\n" + "\n".join(rows)
