@@ -315,37 +315,45 @@ def test_every_scenario_kind_has_a_sweep_runner():
 SHIPPED_RUNS = {
     "a_panda_pih_robustness.yaml": 4 * 5 * 5,
     "b_paper_method_vs_defaults.yaml": 3 * 2 * 5 * 3,
+    "c_stability_point_b.yaml": 6 * 4 * 2,
     "c_stability_ur10_contact.yaml": 5 * 5 * 2,
+    "d_operator_noise.yaml": 4 * 5,
     "bench_point_a.yaml": 4,
 }
-"""Runs of each runnable shipped spec: the product of its factors' levels
-and its seeds."""
+"""Runs of each shipped spec: the product of its factors' levels and its
+seeds."""
 
 
 def shipped_specs():
     return sorted(STUDIES.glob("*.yaml"))
 
 
-NEEDS_KEYS_NOT_YET_IN_SCENARIOS = {
-    "c_stability_point_b.yaml": "unknown key point.environment_stiffness",
-    "d_operator_precision.yaml": "unknown key point.operator.perceived_path_bias_m",
-}
-"""Study specs written against scenario keys that do not exist yet: they
-are refused, naming the missing key, until the scenarios have them (then
-this test fails, and the spec joins the runnable ones)."""
+def test_every_shipped_spec_is_counted():
+    assert sorted(path.name for path in shipped_specs()) == sorted(SHIPPED_RUNS)
 
 
 @pytest.mark.parametrize("path", shipped_specs(), ids=lambda path: path.name)
 def test_shipped_study_specs_expand(path):
-    if path.name in NEEDS_KEYS_NOT_YET_IN_SCENARIOS:
-        with pytest.raises(ValueError) as error:
-            load_spec(path)
-        assert NEEDS_KEYS_NOT_YET_IN_SCENARIOS[path.name] in str(error.value)
-        return
+    # load_spec builds every run's scenario through the scenario files'
+    # loader: a key no scenario dataclass has, a wrong type or a value out
+    # of range fails here, without running anything.
     dut = load_spec(path)
     print(f"{path.name}: {len(dut.runs)} runs")
     assert len(dut.runs) == SHIPPED_RUNS[path.name]
     assert len({run.run_id for run in dut.runs}) == len(dut.runs)
+    for run in dut.runs:
+        for name, value in run.factors.items():
+            factor = next(f for f in dut.factors if f.name == name)
+            # The factor's keys reach the run's scenario with their values.
+            settings = {name: value} if factor.levels is None else factor.levels[value]
+            for key, setting in settings.items():
+                assert _scenario_value(run.scenario, key) == setting, key
+
+
+def _scenario_value(scenario, dotted: str):
+    for part in dotted.split("."):
+        scenario = getattr(scenario, part)
+    return scenario
 
 
 @pytest.mark.slow
