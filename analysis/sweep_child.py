@@ -1,9 +1,10 @@
 """The process of one sweep run: ``python -m kinrefine.analysis.sweep_child DIR``.
 
 Reads ``DIR/scenario.yaml`` through the scenario files' loader (validated
-again), runs the scenario with its kind's runner (:data:`SCENARIO_RUNNERS`:
-the session ``kinrefine simulate`` runs, without figures, replays or the
-point scenario's batch baselines) and writes ``DIR/metrics.json``.  An
+again), runs the scenario with its kind's runner, the one its entry in
+:mod:`kinrefine.diagrams.scenario_registry` names (the session ``kinrefine
+simulate`` runs, without figures, replays or the point scenario's batch
+baselines), and writes ``DIR/metrics.json``.  An
 error leaves its traceback on stderr and exit code 1.  ``--runner
 module:function`` runs the scenario with another function of the same
 form, ``run(scenario)`` returning a result with ``metrics`` (the sweep
@@ -28,23 +29,17 @@ import time
 from pathlib import Path
 
 from kinrefine.diagrams.scenario_files import load_scenario, scenario_kind
+from kinrefine.diagrams.scenario_registry import scenario_entry
 from kinrefine.models.files import atomic_write_text
-
-SCENARIO_RUNNERS = {
-    "point": "kinrefine.diagrams.point_refinement:run_point_refinement",
-    "panda-pih": "kinrefine.diagrams.panda_refinement:run_panda_pih",
-    "panda-grinding": "kinrefine.diagrams.panda_grinding:run_panda_grinding",
-    "ur10-assembly": "kinrefine.diagrams.ur10_assembly:run_ur10_assembly",
-    "dual-lwr-poles": "kinrefine.diagrams.dual_lwr:run_dual_lwr_poles",
-}
-"""Scenario kind -> ``module:function`` running a session of it from its
-dataclass, ``run(scenario)``, returning a result with ``metrics``."""
 
 ORPHAN_CHECK_S = 0.5
 
 
-def resolve_runner(name: str):
-    """The function ``module:function`` names."""
+def resolve_runner(name: str | None, kind: str):
+    """The function ``module:function`` names, or (``name`` None) the
+    registered session runner of scenario ``kind``."""
+    if name is None:
+        return scenario_entry(kind).runner()
     module, _, function = name.partition(":")
     return getattr(importlib.import_module(module), function)
 
@@ -54,8 +49,7 @@ def run_folder(folder, runner: str | None = None) -> Path:
     its kind's); write and return ``folder/metrics.json``."""
     folder = Path(folder)
     scenario = load_scenario(folder / "scenario.yaml")
-    kind = scenario_kind(scenario)
-    result = resolve_runner(runner or SCENARIO_RUNNERS[kind])(scenario)
+    result = resolve_runner(runner, scenario_kind(scenario))(scenario)
     return atomic_write_text(
         folder / "metrics.json", json.dumps(result.metrics, indent=2) + "\n"
     )

@@ -23,11 +23,12 @@ from distributed import Client, LocalCluster
 
 from kinrefine.analysis import sweep as sweep_module
 from kinrefine.analysis.sweep import SweepProgress, run_sweep
-from kinrefine.analysis.sweep_child import SCENARIO_RUNNERS, resolve_runner
+from kinrefine.analysis.sweep_child import resolve_runner
 from kinrefine.analysis.sweep_spec import load_spec, spec_from_document
 from kinrefine.analysis.sweep_summary import wilson_interval
 from kinrefine.cli import main
 from kinrefine.diagrams.scenario_files import SCENARIO_KINDS
+from kinrefine.diagrams.scenario_registry import scenario_entry
 
 STAND_IN = "sweep_cases:stand_in_session"
 TESTS = Path(__file__).resolve().parent
@@ -302,14 +303,16 @@ def test_progress_line_counts_failures_and_gives_an_eta(monkeypatch):
     )
 
 
-def test_every_scenario_kind_has_a_sweep_runner():
-    assert set(SCENARIO_RUNNERS) == set(SCENARIO_KINDS)
-    for kind, name in SCENARIO_RUNNERS.items():
-        runner = resolve_runner(name)
+def test_every_scenario_kind_runs_its_registered_session():
+    for kind in SCENARIO_KINDS:
+        dut = resolve_runner(None, kind)
+        # The registry is the one place that names a scenario's runner.
+        assert dut is scenario_entry(kind).runner(), kind
         # run(scenario) with everything else defaulted, as the child calls it.
-        parameters = list(inspect.signature(runner).parameters.values())
+        parameters = list(inspect.signature(dut).parameters.values())
         assert parameters[0].kind is inspect.Parameter.POSITIONAL_OR_KEYWORD, kind
         assert all(p.default is not inspect.Parameter.empty for p in parameters[1:])
+    assert resolve_runner(STAND_IN, "point") is sweep_cases.stand_in_session
 
 
 SHIPPED_RUNS = {
