@@ -35,7 +35,7 @@ worker).  Resume: the same command again skips every run whose
 diverged, outcomes of the scenario, and runs again the timed-out and lost
 ones, outcomes of the machine.  The table is rewritten atomically (a temp
 file, then ``os.replace``) after every run, so Ctrl-C or a crash leaves the
-table of the runs that ended.
+table of the runs that ended; on Ctrl-C the summary is rewritten for it.
 """
 
 from __future__ import annotations
@@ -108,8 +108,8 @@ def run_sweep(
         figures: also draw the figures.
 
     Raises:
-        KeyboardInterrupt: after the table of the runs that ended is written
-            and the pending runs are cancelled.
+        KeyboardInterrupt: after the table of the runs that ended and its
+            summary are written and the pending runs are cancelled.
     """
     out = Path(out)
     rows = load_rows(out / TABLE_NAME)
@@ -144,20 +144,31 @@ def run_sweep(
                     progress.update(row["status"] != "ok")
                     if on_row is not None:
                         on_row(row)
+            except KeyboardInterrupt:
+                # An earlier command's summary would describe another table.
+                if rows:
+                    write_summary(out, spec, rows_table(rows))
+                raise
             finally:
                 # Ctrl-C or an error: the rest is cancelled, the table holds
                 # every run that ended.
                 dask_client.cancel(list(futures))
                 progress.close()
     table = rows_table(rows)
+    summary, files = write_summary(out, spec, table)
+    if figures and len(table):
+        files += plot_sweep(spec, table, summary, out / "figures")
+    return SweepOutcome(table, summary, executed, len(spec.runs) - len(pending), files)
+
+
+def write_summary(out: Path, spec, table: pd.DataFrame) -> tuple[dict, list]:
+    """Summarize ``table``; write summary.json and summary.md atomically."""
     summary = summarize(spec, table)
     files = [
         atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n"),
         atomic_write_text(out / "summary.md", format_markdown(summary)),
     ]
-    if figures and len(table):
-        files += plot_sweep(spec, table, summary, out / "figures")
-    return SweepOutcome(table, summary, executed, len(spec.runs) - len(pending), files)
+    return summary, files
 
 
 def _result_of(future) -> dict:
@@ -366,5 +377,6 @@ __all__ = [
     "record_run",
     "rows_table",
     "run_sweep",
+    "write_summary",
     "write_table",
 ]

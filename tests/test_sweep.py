@@ -24,7 +24,7 @@ from distributed import Client, LocalCluster
 from kinrefine.analysis import sweep as sweep_module
 from kinrefine.analysis.sweep import SweepProgress, run_sweep
 from kinrefine.analysis.sweep_child import resolve_runner
-from kinrefine.analysis.sweep_spec import load_spec, spec_from_document
+from kinrefine.analysis.sweep_spec import load_spec, select_runs, spec_from_document
 from kinrefine.analysis.sweep_summary import wilson_interval
 from kinrefine.cli import main
 from kinrefine.diagrams.scenario_files import SCENARIO_KINDS
@@ -197,6 +197,75 @@ def test_interrupt_then_resume_runs_only_the_rest(tmp_path, client):
     assert kept["wall_time_s"] == first["wall_time_s"][0]  # not run again
     again = run_sweep(spec, out, client=client, runner=STAND_IN)
     assert (again.executed, again.skipped) == (0, 4)
+
+
+def instant_run(payload):
+    """execute_run's stand-in in the client's own process: the run's
+    offset_end_m as its metric, at once (no child, no Drake)."""
+    offset = float(payload["scenario_text"].split("offset_end_m:")[1].split()[0])
+    return {
+        "status": "completed",
+        "metrics": {"passes": [{"position_rms_m": offset}]},
+        "wall_time_s": 0.0,
+        "worker": "in-process",
+    }
+
+
+def test_ctrl_c_leaves_a_table_and_summary_that_agree_and_resumes(
+    tmp_path, monkeypatch
+):
+    # Threads, not processes: the patched execute_run runs in this process,
+    # so the whole interrupt-and-resume path takes a second.
+    monkeypatch.setattr(sweep_module, "execute_run", instant_run)
+    offsets = [0.001, 0.002, 0.003, 0.004]
+    spec = spec_from_document(
+        {
+            "scenario": "point",
+            "factors": {"offset_end_m": offsets},
+            "metrics": ["passes.-1.position_rms_m"],
+            "success": {"metric": "passes.-1.position_rms_m", "max": 0.0025},
+        },
+        tmp_path / "spec.yaml",
+    )
+    out = tmp_path / "out"
+
+    seen = []
+
+    def interrupt_after_two(row):
+        seen.append(row["run_id"])
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with (
+        LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as dask_client,
+    ):
+        # A whole slice first: its summary (one run) is on disk.
+        first = select_runs(spec, ["offset_end_m=0.004"])
+        run_sweep(first, out, client=dask_client, quiet=True, figures=False)
+        with pytest.raises(KeyboardInterrupt):
+            run_sweep(
+                spec,
+                out,
+                client=dask_client,
+                quiet=True,
+                figures=False,
+                on_row=interrupt_after_two,
+            )
+        table = pd.read_parquet(out / "results.parquet")
+        summary = json.loads((out / "summary.json").read_text())
+        # The slice's run and the two that ended before Ctrl-C, no other.
+        assert len(table) == 3 and (table["status"] == "ok").all()
+        assert summary["success"]["runs"] == 3
+        assert not list(out.glob("**/.*"))  # no temporary file left behind
+        resumed = run_sweep(spec, out, client=dask_client, quiet=True, figures=False)
+    assert (resumed.executed, resumed.skipped) == (1, 3)
+    table = pd.read_parquet(out / "results.parquet")
+    assert table["offset_end_m"].tolist() == offsets
+    assert table["success"].tolist() == [True, True, False, False]
+    assert json.loads((out / "summary.json").read_text())["success"]["runs"] == 4
 
 
 @pytest.mark.slow
