@@ -1,11 +1,11 @@
 """The process of one sweep run: ``python -m kinrefine.analysis.sweep_child DIR``.
 
 Reads ``DIR/scenario.yaml`` through the scenario files' loader (validated
-again), runs the scenario with its kind's runner, the one its entry in
+again), runs the scenario with the runner its kind's entry in
 :mod:`kinrefine.diagrams.scenario_registry` names (the session ``kinrefine
 simulate`` runs, without figures, replays or the point scenario's batch
-baselines), and writes ``DIR/metrics.json``.  An
-error leaves its traceback on stderr and exit code 1.  ``--runner
+baselines) and writes ``DIR/metrics.json``.  An error leaves its traceback
+on stderr and exit code 1.  ``--runner
 module:function`` runs the scenario with another function of the same
 form, ``run(scenario)`` returning a result with ``metrics`` (the sweep
 tests' stand-in sessions).

@@ -3,9 +3,11 @@
 ``kinrefine simulate NAME`` takes its names from here, a scenario file's
 top-level key is one of them (:mod:`kinrefine.diagrams.scenario_files`), the
 robot scenarios are the rows of ``kinrefine bench``
-(:mod:`kinrefine.analysis.scenario_bench`), and each has its page in
-``docs/experiments/`` (``tests/test_scenario_registry.py`` checks that every
-entry has its module, runner, shipped file, bench row and page).  A new
+(:mod:`kinrefine.analysis.scenario_bench`), ``kinrefine sweep`` runs each
+run with its entry's runner (:mod:`kinrefine.analysis.sweep_child`), and
+each has its page in ``docs/experiments/``
+(``tests/test_scenario_registry.py`` checks that every entry has its
+module, runner, shipped file, bench row and page).  A new
 scenario is one more entry here and its module.
 
 Entries name their module instead of importing it: a scenario module builds
