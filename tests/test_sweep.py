@@ -23,11 +23,12 @@ from distributed import Client, LocalCluster
 
 from kinrefine.analysis import sweep as sweep_module
 from kinrefine.analysis.sweep import SweepProgress, run_sweep
-from kinrefine.analysis.sweep_child import SCENARIO_RUNNERS, resolve_runner
-from kinrefine.analysis.sweep_spec import load_spec, spec_from_document
+from kinrefine.analysis.sweep_child import resolve_runner
+from kinrefine.analysis.sweep_spec import load_spec, select_runs, spec_from_document
 from kinrefine.analysis.sweep_summary import wilson_interval
 from kinrefine.cli import main
 from kinrefine.diagrams.scenario_files import SCENARIO_KINDS
+from kinrefine.diagrams.scenario_registry import scenario_entry
 
 STAND_IN = "sweep_cases:stand_in_session"
 TESTS = Path(__file__).resolve().parent
@@ -198,6 +199,75 @@ def test_interrupt_then_resume_runs_only_the_rest(tmp_path, client):
     assert (again.executed, again.skipped) == (0, 4)
 
 
+def instant_run(payload):
+    """execute_run's stand-in in the client's own process: the run's
+    offset_end_m as its metric, at once (no child, no Drake)."""
+    offset = float(payload["scenario_text"].split("offset_end_m:")[1].split()[0])
+    return {
+        "status": "completed",
+        "metrics": {"passes": [{"position_rms_m": offset}]},
+        "wall_time_s": 0.0,
+        "worker": "in-process",
+    }
+
+
+def test_ctrl_c_leaves_a_table_and_summary_that_agree_and_resumes(
+    tmp_path, monkeypatch
+):
+    # Threads, not processes: the patched execute_run runs in this process,
+    # so the whole interrupt-and-resume path takes a second.
+    monkeypatch.setattr(sweep_module, "execute_run", instant_run)
+    offsets = [0.001, 0.002, 0.003, 0.004]
+    spec = spec_from_document(
+        {
+            "scenario": "point",
+            "factors": {"offset_end_m": offsets},
+            "metrics": ["passes.-1.position_rms_m"],
+            "success": {"metric": "passes.-1.position_rms_m", "max": 0.0025},
+        },
+        tmp_path / "spec.yaml",
+    )
+    out = tmp_path / "out"
+
+    seen = []
+
+    def interrupt_after_two(row):
+        seen.append(row["run_id"])
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with (
+        LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as dask_client,
+    ):
+        # A whole slice first: its summary (one run) is on disk.
+        first = select_runs(spec, ["offset_end_m=0.004"])
+        run_sweep(first, out, client=dask_client, quiet=True, figures=False)
+        with pytest.raises(KeyboardInterrupt):
+            run_sweep(
+                spec,
+                out,
+                client=dask_client,
+                quiet=True,
+                figures=False,
+                on_row=interrupt_after_two,
+            )
+        table = pd.read_parquet(out / "results.parquet")
+        summary = json.loads((out / "summary.json").read_text())
+        # The slice's run and the two that ended before Ctrl-C, no other.
+        assert len(table) == 3 and (table["status"] == "ok").all()
+        assert summary["success"]["runs"] == 3
+        assert not list(out.glob("**/.*"))  # no temporary file left behind
+        resumed = run_sweep(spec, out, client=dask_client, quiet=True, figures=False)
+    assert (resumed.executed, resumed.skipped) == (1, 3)
+    table = pd.read_parquet(out / "results.parquet")
+    assert table["offset_end_m"].tolist() == offsets
+    assert table["success"].tolist() == [True, True, False, False]
+    assert json.loads((out / "summary.json").read_text())["success"]["runs"] == 4
+
+
 @pytest.mark.slow
 def test_a_killed_worker_is_replaced_and_its_run_retried(tmp_path, client):
     marker = tmp_path / "killed"
@@ -302,50 +372,60 @@ def test_progress_line_counts_failures_and_gives_an_eta(monkeypatch):
     )
 
 
-def test_every_scenario_kind_has_a_sweep_runner():
-    assert set(SCENARIO_RUNNERS) == set(SCENARIO_KINDS)
-    for kind, name in SCENARIO_RUNNERS.items():
-        runner = resolve_runner(name)
+def test_every_scenario_kind_runs_its_registered_session():
+    for kind in SCENARIO_KINDS:
+        dut = resolve_runner(None, kind)
+        # The registry is the one place that names a scenario's runner.
+        assert dut is scenario_entry(kind).runner(), kind
         # run(scenario) with everything else defaulted, as the child calls it.
-        parameters = list(inspect.signature(runner).parameters.values())
+        parameters = list(inspect.signature(dut).parameters.values())
         assert parameters[0].kind is inspect.Parameter.POSITIONAL_OR_KEYWORD, kind
         assert all(p.default is not inspect.Parameter.empty for p in parameters[1:])
+    assert resolve_runner(STAND_IN, "point") is sweep_cases.stand_in_session
 
 
 SHIPPED_RUNS = {
     "a_panda_pih_robustness.yaml": 4 * 5 * 5,
     "b_paper_method_vs_defaults.yaml": 3 * 2 * 5 * 3,
+    "c_stability_point_b.yaml": 6 * 4 * 2,
     "c_stability_ur10_contact.yaml": 5 * 5 * 2,
+    "d_operator_noise.yaml": 4 * 5,
     "bench_point_a.yaml": 4,
 }
-"""Runs of each runnable shipped spec: the product of its factors' levels
-and its seeds."""
+"""Runs of each shipped spec: the product of its factors' levels and its
+seeds."""
 
 
 def shipped_specs():
     return sorted(STUDIES.glob("*.yaml"))
 
 
-NEEDS_KEYS_NOT_YET_IN_SCENARIOS = {
-    "c_stability_point_b.yaml": "unknown key point.environment_stiffness",
-    "d_operator_precision.yaml": "unknown key point.operator.perceived_path_bias_m",
-}
-"""Study specs written against scenario keys that do not exist yet: they
-are refused, naming the missing key, until the scenarios have them (then
-this test fails, and the spec joins the runnable ones)."""
+def test_every_shipped_spec_is_counted():
+    assert sorted(path.name for path in shipped_specs()) == sorted(SHIPPED_RUNS)
 
 
 @pytest.mark.parametrize("path", shipped_specs(), ids=lambda path: path.name)
 def test_shipped_study_specs_expand(path):
-    if path.name in NEEDS_KEYS_NOT_YET_IN_SCENARIOS:
-        with pytest.raises(ValueError) as error:
-            load_spec(path)
-        assert NEEDS_KEYS_NOT_YET_IN_SCENARIOS[path.name] in str(error.value)
-        return
+    # load_spec builds every run's scenario through the scenario files'
+    # loader: a key no scenario dataclass has, a wrong type or a value out
+    # of range fails here, without running anything.
     dut = load_spec(path)
     print(f"{path.name}: {len(dut.runs)} runs")
     assert len(dut.runs) == SHIPPED_RUNS[path.name]
     assert len({run.run_id for run in dut.runs}) == len(dut.runs)
+    for run in dut.runs:
+        for name, value in run.factors.items():
+            factor = next(f for f in dut.factors if f.name == name)
+            # The factor's keys reach the run's scenario with their values.
+            settings = {name: value} if factor.levels is None else factor.levels[value]
+            for key, setting in settings.items():
+                assert _scenario_value(run.scenario, key) == setting, key
+
+
+def _scenario_value(scenario, dotted: str):
+    for part in dotted.split("."):
+        scenario = getattr(scenario, part)
+    return scenario
 
 
 @pytest.mark.slow
