@@ -160,6 +160,8 @@ def test_every_page_is_linked_from_the_readme_and_links_resolve():
             assert target.exists(), f"{page.relative_to(ROOT)}: {match['target']}"
 
 
+# Slow: it builds every scenario's diagram (plants, fitted policies).
+@pytest.mark.slow
 def test_the_port_tables_are_generated_from_the_current_systems():
     spec = importlib.util.spec_from_file_location(
         "generate_architecture", ROOT / "docs" / "generate_architecture.py"

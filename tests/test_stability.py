@@ -288,7 +288,15 @@ def test_params_are_validated():
 
 
 # ------------------------------------------------------------ time domain
-@pytest.mark.parametrize("k_env", [1e2, 1e4, 1e6])
+# One stiffness in the fast lane, the ends of the range in the slow one.
+@pytest.mark.parametrize(
+    "k_env",
+    [
+        pytest.param(1e2, marks=pytest.mark.slow),
+        1e4,
+        pytest.param(1e6, marks=pytest.mark.slow),
+    ],
+)
 def test_time_domain_confirms_the_critical_gain(params, k_env):
     dut = replace(params, k_env=k_env)
     bounded, divergent = confirm_in_time_domain(dut, (0.8, 1.2))

@@ -23,6 +23,8 @@ def _parse(argv):
     return parser.parse_args(argv)
 
 
+# Slow: variant b's quick run covers the command in the fast lane.
+@pytest.mark.slow
 def test_variant_c_quick_writes_json_and_figures(tmp_path):
     args = _parse(["stability", "--variant", "c", "--out", str(tmp_path), "--quick"])
     assert args.robot is None and args.run is command_stability

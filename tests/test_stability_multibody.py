@@ -124,7 +124,14 @@ def test_free_space_and_a_stiffer_joint_loop():
     assert diagram_state(dut.diagram.CreateDefaultContext()).size == 17
 
 
-@pytest.mark.parametrize("k_env", TIME_DOMAIN_K_ENV)
+# The middle stiffness in the fast lane, the others in the slow one.
+@pytest.mark.parametrize(
+    "k_env",
+    [
+        k if k == TIME_DOMAIN_K_ENV[1] else pytest.param(k, marks=pytest.mark.slow)
+        for k in TIME_DOMAIN_K_ENV
+    ],
+)
 def test_nonlinear_ur10_loop_is_bounded_below_and_diverges_above_critical(loop, k_env):
     dut = confirm_multibody_in_time_domain(k_env, (0.8, 1.2), loop=loop)
     bounded, divergent = dut.checks
@@ -160,6 +167,7 @@ def test_perturbation_presses_with_k_eff_times_the_offset(loop):
     assert run.F[-1] == pytest.approx(-k_eff * DEFAULT_FORCING_OFFSET, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_station_arm_confirms_the_analysis_diagram(loop):
     # The stiff arm of ur10-assembly in place of the analysed chain: Drake's
     # DifferentialInverseKinematicsIntegrator instead of the IK's
