@@ -28,9 +28,8 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
-from pydrake.systems.primitives import AffineSystem, ZeroOrderHold
+from pydrake.systems.primitives import ZeroOrderHold
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from kinrefine.analysis.phase_loop import (
@@ -40,6 +39,7 @@ from kinrefine.analysis.phase_loop import (
 )
 from kinrefine.analysis.stability_multibody import (
     NormalSpringEnvironment,
+    add_joint_tracking,
     diagram_state,
     periodic_update,
     set_diagram_state,
@@ -139,7 +139,6 @@ class PhaseMultibodyLoop:
         set_reflected_inertia(plant, robot, UR10_REFLECTED_INERTIA)
         controller_plant, _, controller_tool = make_controller_plant(plant, robot, tool)
         kp, kd = critically_damped_gains(bandwidth_hz)
-        n = robot.num_positions
         q0 = np.array(robot.q_home)
         context = controller_plant.CreateDefaultContext()
         controller_plant.SetPositions(context, q0)
@@ -166,43 +165,13 @@ class PhaseMultibodyLoop:
         )
         sensor = builder.AddNamedSystem("sensor_hold", ZeroOrderHold(T, 1))
         integrator = builder.AddNamedSystem("phase", PhaseIntegrator(T, path_speed))
-        ik_hold = builder.AddNamedSystem("ik_hold", ZeroOrderHold(T, 1))
-        joint_map = builder.AddNamedSystem(
-            "joint_map",
-            AffineSystem(
-                np.zeros((0, 0)),
-                np.zeros((0, 1)),
-                np.zeros(0),
-                np.zeros((2 * n, 0)),
-                np.concatenate((dq_dp, np.zeros(n)))[:, None],
-                np.concatenate((q0, np.zeros(n))),
-                0.0,
-            ),
-        )
-        controller = builder.AddNamedSystem(
-            "controller",
-            InverseDynamicsController(
-                controller_plant,
-                kp=np.full(n, kp),
-                ki=np.zeros(n),
-                kd=np.full(n, kd),
-                has_reference_acceleration=False,
-            ),
+        ik_hold, _, _ = add_joint_tracking(
+            builder, plant, controller_plant, robot, dq_dp, q0, kp, kd, T
         )
         connect = builder.Connect
         connect(environment.GetOutputPort("F"), sensor.get_input_port())
         connect(sensor.get_output_port(), integrator.GetInputPort("F"))
         connect(integrator.GetOutputPort("p_d"), ik_hold.get_input_port())
-        connect(ik_hold.get_output_port(), joint_map.get_input_port())
-        connect(joint_map.get_output_port(), controller.get_input_port_desired_state())
-        connect(
-            plant.get_state_output_port(robot.model_instance),
-            controller.get_input_port_estimated_state(),
-        )
-        connect(
-            controller.get_output_port_control(),
-            plant.get_actuation_input_port(robot.model_instance),
-        )
         self._controller_plant = controller_plant
         self.diagram = builder.Build()
         float_context = self.diagram.CreateDefaultContext()

@@ -305,7 +305,6 @@ def add_multibody_admittance_loop(
         actuator.set_default_gear_ratio(1.0)
     controller_plant, _, controller_tool = make_controller_plant(plant, robot, tool)
     kp, kd = critically_damped_gains(options.bandwidth_hz)
-    n = robot.num_positions
 
     # The operating point: q_home, E on the surface.
     q0 = np.array(robot.q_home)
@@ -335,43 +334,11 @@ def add_multibody_admittance_loop(
     )
     cdmp = builder.AddNamedSystem("cdmp", CdmpAxis(params))
     learner = builder.AddNamedSystem("learner", ForcingLearner(params))
-    ik_hold = builder.AddNamedSystem("ik_hold", ZeroOrderHold(T, 1))
-    joint_map = builder.AddNamedSystem(
-        "joint_map",
-        AffineSystem(
-            np.zeros((0, 0)),
-            np.zeros((0, 1)),
-            np.zeros(0),
-            np.zeros((2 * n, 0)),
-            np.concatenate((dq_dp, np.zeros(n)))[:, None],
-            np.concatenate((q0, np.zeros(n))),
-            0.0,
-        ),
-    )
-    controller = builder.AddNamedSystem(
-        "controller",
-        InverseDynamicsController(
-            controller_plant,
-            kp=np.full(n, kp),
-            ki=np.zeros(n),
-            kd=np.full(n, kd),
-            has_reference_acceleration=False,
-        ),
+    ik_hold, joint_map, controller = add_joint_tracking(
+        builder, plant, controller_plant, robot, dq_dp, q0, kp, kd, T
     )
     builder.Connect(learner.GetOutputPort("f"), cdmp.GetInputPort("f"))
     builder.Connect(cdmp.GetOutputPort("p_d"), ik_hold.get_input_port())
-    builder.Connect(ik_hold.get_output_port(), joint_map.get_input_port())
-    builder.Connect(
-        joint_map.get_output_port(), controller.get_input_port_desired_state()
-    )
-    builder.Connect(
-        plant.get_state_output_port(robot.model_instance),
-        controller.get_input_port_estimated_state(),
-    )
-    builder.Connect(
-        controller.get_output_port_control(),
-        plant.get_actuation_input_port(robot.model_instance),
-    )
     source = environment.GetOutputPort("F")
     holds = []
     for index in range(params.sensor_delay_steps):
@@ -933,3 +900,48 @@ def confirm_multibody_in_time_domain(
         checks=tuple(checks),
         runs=tuple(runs),
     )
+
+
+def add_joint_tracking(builder, plant, controller_plant, robot, dq_dp, q0, kp, kd, T):
+    """The arm's joint loop of the analysis diagrams: a hold of the commanded
+    tool position p_d (one tick, the controller's input register), the
+    linear inverse kinematics q = q0 + dq/dp p_d (the arm stays near its
+    operating point), and Drake's inverse-dynamics PD (kp, kd per joint) on
+    the robot's joints.  Returns the hold, whose input is p_d."""
+    n = len(q0)
+    ik_hold = builder.AddNamedSystem("ik_hold", ZeroOrderHold(T, 1))
+    joint_map = builder.AddNamedSystem(
+        "joint_map",
+        AffineSystem(
+            np.zeros((0, 0)),
+            np.zeros((0, 1)),
+            np.zeros(0),
+            np.zeros((2 * n, 0)),
+            np.concatenate((dq_dp, np.zeros(n)))[:, None],
+            np.concatenate((q0, np.zeros(n))),
+            0.0,
+        ),
+    )
+    controller = builder.AddNamedSystem(
+        "controller",
+        InverseDynamicsController(
+            controller_plant,
+            kp=np.full(n, kp),
+            ki=np.zeros(n),
+            kd=np.full(n, kd),
+            has_reference_acceleration=False,
+        ),
+    )
+    builder.Connect(ik_hold.get_output_port(), joint_map.get_input_port())
+    builder.Connect(
+        joint_map.get_output_port(), controller.get_input_port_desired_state()
+    )
+    builder.Connect(
+        plant.get_state_output_port(robot.model_instance),
+        controller.get_input_port_estimated_state(),
+    )
+    builder.Connect(
+        controller.get_output_port_control(),
+        plant.get_actuation_input_port(robot.model_instance),
+    )
+    return ik_hold, joint_map, controller
