@@ -6,6 +6,7 @@ Usage::
     kinrefine stability --variant b --robot ur10 --scheduler-demo --out DIR
     kinrefine stability --variant a --robot panda --out DIR
     kinrefine stability --variant c --robot lwr4 --out DIR
+    kinrefine stability --loop phase|passes --out DIR [--quick]
 
 Each variant has the loops through the environment that Section III names
 (:mod:`kinrefine.analysis.stability`, :mod:`~kinrefine.analysis.stability_variants`,
@@ -58,6 +59,7 @@ import numpy as np
 
 from kinrefine.analysis import scheduler_demo, stability, stability_variants
 from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
+from kinrefine.analysis.pass_cli import command_passes_stability
 from kinrefine.analysis.phase_cli import command_phase_stability
 from kinrefine.analysis.stability_multibody import (
     TIME_DOMAIN_K_ENV,
@@ -498,10 +500,11 @@ def add_stability_parser(subparsers):
     parser.add_argument("--quick", action="store_true", help="12 x 12 grids")
     parser.add_argument(
         "--loop",
-        choices=("learning", "phase"),
+        choices=("learning", "phase", "passes"),
         default="learning",
         help="learning (default): the loops of --variant; phase: eq (18)'s "
-        "admittance loop against an environment ahead (--robot ur10|panda)",
+        "admittance loop against an environment ahead (--robot ur10|panda); "
+        "passes: pass-to-pass convergence of eqs (25)-(26) against kappa",
     )
     parser.add_argument(
         "--scheduler-demo",
@@ -571,6 +574,8 @@ def command_stability(args) -> int:
     check_output_folder(args.out)
     if getattr(args, "loop", "learning") == "phase":
         return command_phase_stability(args)
+    if getattr(args, "loop", "learning") == "passes":
+        return command_passes_stability(args)
     try:
         report = compute_stability_report(args.variant, args.robot, args.quick)
     except ValueError as error:

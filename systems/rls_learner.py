@@ -137,6 +137,18 @@ def rls_step(W, P, x, d, K_l, forgetting, trace_cap):
     W += np.outer(gain, d * K_l)
 
 
+def lag_step(value, rate, u, dsigma, alpha_z, alpha_beta) -> None:
+    """One tick of the transformation system's lag, in place (eqs 1-2).
+
+    value'' = alpha_z beta_z (u - value) - alpha_z value' in scaled time
+    sigma (unit DC gain), semi-implicit Euler over dsigma.  The filtered
+    regressor phi = H[x] and the applied forcing psi = H[x^T W] of the
+    augmented error both take it; arrays of any shape, ``u`` broadcast.
+    """
+    rate += dsigma * (alpha_beta * (u - value) - alpha_z * rate)
+    value += dsigma * rate
+
+
 def learner_healthy(W, P) -> bool:
     """The divergence guard of one update: the weights finite, and P finite
     with a positive diagonal (necessary for the positive definiteness eq
@@ -230,9 +242,7 @@ class RlsCore:
         """
         dsigma = speed * self.time_step / self.dmp.tau
         phi = state[self._phi]
-        phi_rate = state[self._phi_rate]
-        phi_rate += dsigma * (self._alpha_beta * (x - phi) - self._alpha_z * phi_rate)
-        phi += dsigma * phi_rate
+        lag_step(phi, state[self._phi_rate], x, dsigma, self._alpha_z, self._alpha_beta)
         return phi.copy()
 
     def _augmented_error(self, state, x, phi, speed, W, d):
@@ -246,11 +256,9 @@ class RlsCore:
         dsigma = speed * self.time_step / self.dmp.tau
         forcing = x @ W
         psi = state[self._psi]
-        psi_rate = state[self._psi_rate]
-        psi_rate += dsigma * (
-            self._alpha_beta * (forcing - psi) - self._alpha_z * psi_rate
+        lag_step(
+            psi, state[self._psi_rate], forcing, dsigma, self._alpha_z, self._alpha_beta
         )
-        psi += dsigma * psi_rate
         return d + (psi - phi @ W) * self._displacement_per_forcing
 
     def update(self, state, nu, direction, kernel_vector, displacement, K_l) -> bool:
