@@ -290,14 +290,19 @@ def lifted_pass(dmp: CartesianDmp, profile: PassProfile, model: PassModel, kappa
     return flat[:, :, :-1], flat[:, :, -1]
 
 
-def reference_pass(dmp: CartesianDmp, profile: PassProfile, model: PassModel, kappa):
+def reference_pass(
+    dmp: CartesianDmp, profile: PassProfile, model: PassModel, kappa, policy=None
+):
     """The same pass on the CDMP and learner that run (the check of M, b).
 
     :meth:`CartesianDmp.step` (RK4 of eqs 1-5) and :meth:`RlsCore.update`
     (eqs 25-26, the regressor of ``model``) tick by tick, the displacement
-    D_k (T_k - p_d) of the profile from the CDMP's own p_d.  Returns the
-    forward CDMP's position weights after the pass (N, 3).
+    D_k (T_k - p_d) of the profile from the CDMP's own p_d.  ``policy``:
+    the weights to start from (default ``dmp``; the profile stays
+    ``dmp``'s).  Returns the forward CDMP's position weights after the pass
+    (N, 3).
     """
+    dmp = dmp if policy is None else policy
     n = dmp.num_kernels
     core = RlsCore(dmp, _learner_params(dmp, model, kappa), model.time_step)
     K_l = np.array(core.params.K_l)

@@ -129,3 +129,45 @@ def test_cli_writes_the_report_and_figure(tmp_path, monkeypatch, capsys, quick):
     printed = capsys.readouterr().out
     assert ("--quick leaves out: the point-diagram runs" in printed) == quick
     assert "| kernel | d'' | 0.9000 | 1.1000 | 0.5 |" in printed
+
+
+def _aligned_error(dmp, W, profile, model):
+    """RMS |T - p| over the pass of the policy with weights W, from the
+    CDMP's own rollout (RK4), independent of the map's lag model."""
+    policy = pass_map.with_position_weights(dmp, W)
+    ticks = profile.progress.size
+    rollout = policy.rollout(
+        model.time_step, model.nu, duration=ticks * model.time_step
+    )
+    on_path = profile.progress < 1.0
+    error = profile.intended[on_path] - rollout.p[:-1][on_path]
+    return float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
+
+
+@pytest.mark.slow
+def test_predicted_turn_of_the_papers_regressor_against_the_passes_it_runs(dmp, target):
+    """Eq (25) as written (x(s)) with d'': the lifted map predicts that over
+    five passes the error still falls at kappa 0.2 and grows again at 0.7
+    (the turn over five passes at kappa 0.364, docs/experiments/
+    stability_passes.md).  The check runs five passes of the CDMP and the
+    learner that run (reference_pass, each from the last one's weights)."""
+    model = pass_map.PassModel(regressor="kernel", displacement="d_double_prime")
+    profile = pass_map.pass_profile(dmp, target, model)
+    kappas = [0.2, 0.7]
+    M, b = pass_map.lifted_pass(dmp, profile, model, kappas)
+    for j, kappa in enumerate(kappas):
+        predicted = pass_map.path_errors(dmp, profile, M[j], b[j], 5)
+        W = pass_map.position_weights(dmp)
+        simulated = [_aligned_error(dmp, W, profile, model)]
+        for _ in range(5):
+            W = pass_map.reference_pass(
+                dmp, profile, model, kappa, pass_map.with_position_weights(dmp, W)
+            )
+            simulated.append(_aligned_error(dmp, W, profile, model))
+        # The lag's discretisation differs from RK4 by ~0.2 % of a pass's
+        # change and compounds over the passes; 10 % per pass still tells a
+        # falling error from one that grows 18 % a pass (the prediction at
+        # kappa 0.7 between passes 4 and 5).
+        np.testing.assert_allclose(simulated, predicted, rtol=0.1)
+        growing = simulated[5] > simulated[4]
+        assert growing == (kappa > 0.364)
