@@ -40,10 +40,10 @@ def test_the_lifted_map_predicts_the_pass_of_the_cdmp_and_learner(
 ):
     # The reference runs CartesianDmp.step (RK4) and RlsCore.update tick by
     # tick; the map steps the lag semi-implicitly (lag_step).  Measured at
-    # kappa 0.7: 0.31, 0.30 and 0.10 % of the weights' largest change (0.17 %
-    # for x(s) with d at nu = 0.75, kappa 1); 3 % fails if the initial path
-    # is taken through the lag model instead of the CDMP's RK4 rollout
-    # (measured 6-9 %, concentrated on the first kernels).
+    # kappa 0.7: 0.31, 0.30 and 0.10 % of the weights' largest change (0.13 %
+    # for x(s) with d at nu = 0.75, kappa 1); 3 % is 10 x that and below
+    # what taking the initial path through the lag model instead of the
+    # CDMP's RK4 rollout gave at nu = 0.75 (6-9 %, on the first kernels).
     error = _relative_prediction_error(dmp, target, regressor, displacement, 0.7)
     assert error < 0.03
 
