@@ -245,7 +245,14 @@ def plot_passes_report(report: dict, out: Path) -> list[Path]:
 
 
 def command_passes_stability(args) -> int:
-    """``kinrefine stability --loop passes``."""
+    """``kinrefine stability --loop passes``; 2 if given a --robot."""
+    if getattr(args, "robot", None) is not None:
+        # The map carries its robots itself (module docstring of pass_map).
+        print(
+            "kinrefine stability: --loop passes takes no --robot (d and d'' "
+            f"use variant a's Panda, d' variant b's stiff robot), got {args.robot!r}"
+        )
+        return 2
     if args.quick:
         for line in quick_omissions():
             print(f"--quick leaves out: {line}")

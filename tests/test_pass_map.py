@@ -171,3 +171,15 @@ def test_predicted_turn_of_the_papers_regressor_against_the_passes_it_runs(dmp, 
         np.testing.assert_allclose(simulated, predicted, rtol=0.1)
         growing = simulated[5] > simulated[4]
         assert growing == (kappa > 0.364)
+
+
+def test_cli_refuses_a_robot(tmp_path, capsys):
+    from kinrefine.cli import main
+
+    out = tmp_path / "passes"
+    assert (
+        main(["stability", "--loop", "passes", "--robot", "ur10", "--out", str(out)])
+        == 2
+    )
+    assert "--loop passes takes no --robot" in capsys.readouterr().out
+    assert not out.exists()
