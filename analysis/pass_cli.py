@@ -8,14 +8,16 @@ Writes ``DIR/stability.json`` and the figure ``passes_spectral_radius``
 (PDF and PNG): the spectral radius of the lifted pass map
 (:mod:`kinrefine.analysis.pass_map`) against kappa for each regressor with
 d, d' and d'', and over it the pass-to-pass error ratios of the point
-diagram (variant a's tool, eq 25 as written) on the same axes.  Findings:
+diagram (variant a's tool, eq 25 as written), of the robot-free alternating
+passes and of the map itself, on the same axes.  Findings:
 docs/experiments/stability_passes.md.
 
 ``stability.json`` keys:
 
 * ``loop`` ("passes"), ``quick``, ``seconds`` (wall time).
 * ``methods``: what each method evaluates and which model it uses
-  (``model``: "lifted pass map", "point diagram").
+  (``model``: "lifted pass map", "CDMP and learner, robot-free", "point
+  diagram").
 * ``model``: the :class:`~kinrefine.analysis.pass_map.PassModel` fields
   (SI units) but ``regressor`` and ``displacement``; ``num_kernels``.
 * ``kappa_grid`` (K,): learning fractions kappa of
@@ -30,7 +32,10 @@ docs/experiments/stability_passes.md.
 * ``simulated`` (not with ``--quick``): per run of the point diagram,
   ``kappa``, ``regressor``, ``displacement``, ``position_rms_m`` (passes
   0..J), ``ratios`` (successive errors), ``predicted_m`` (the lifted map's
-  errors for the same kappa), ``wall_time_s``.
+  errors for the same kappa), ``alternating_m`` (the errors of
+  :func:`~kinrefine.analysis.pass_map.alternating_passes`: the CDMP and
+  learner that run, robot-free, forward and back with the
+  resynchronisation; time-aligned like ``predicted_m``), ``wall_time_s``.
 """
 
 from __future__ import annotations
@@ -71,6 +76,12 @@ METHODS = {
         "model": "lifted pass map",
         "what": "M, b of one pass of eqs (25)-(26) with a spring operator "
         "(pass_map.lifted_pass); spectral radius and iterated path errors",
+    },
+    "alternating": {
+        "model": "CDMP and learner, robot-free",
+        "what": "CartesianDmp.step and RlsCore.update with the same spring, "
+        "passes forward and back with the resynchronisation "
+        "(pass_map.alternating_passes)",
     },
     "point": {
         "model": "point diagram",
@@ -183,6 +194,11 @@ def compute_passes_report(quick: bool = False) -> dict:
             run["predicted_m"] = pass_map.path_errors(
                 dmp, profile, M[0], b[0], PREDICTED_PASSES
             )
+            # The same passes robot-free, alternating with the
+            # resynchronisation: what of the gap the alternation explains.
+            run["alternating_m"] = pass_map.alternating_passes(
+                dmp, profile, model, kappa, PREDICTED_PASSES
+            )
             simulated.append(run)
         report["simulated"] = simulated
     report["seconds"] = time.perf_counter() - start
@@ -193,7 +209,8 @@ def quick_omissions() -> list[str]:
     """What ``--quick`` leaves out, one line each."""
     return [
         f"{len(QUICK_KAPPAS)}-point kappa grid instead of {len(KAPPAS)}",
-        f"the point-diagram runs (eq 25 as written with d'', kappa "
+        f"the point-diagram and robot-free alternating runs (eq 25 as written "
+        f"with d'', kappa "
         f"{', '.join(f'{k:g}' for k in SIMULATED_KAPPAS)}, {PREDICTED_PASSES} "
         "passes each)",
     ]
@@ -214,23 +231,30 @@ def plot_passes_report(report: dict, out: Path) -> list[Path]:
                 values,
                 color=colors[regressor],
                 linestyle=styles[displacement],
+                # filtered and augmented nearly coincide: the wider one under.
+                lw=2.4 if regressor == "filtered" else 1.0,
+                alpha=0.5 if regressor == "filtered" else 1.0,
                 label=f"{regressor}, {MODEL_DISPLACEMENT_NAMES[displacement]}",
             )
     labelled = set()
     for run in report.get("simulated", []):
-        ratios = np.array(run["ratios"])
-        predicted = np.array(run["predicted_m"])
-        for marker, values, label in (
-            ("x", ratios[-1:], "point diagram: last error ratio"),
-            ("+", predicted[-1:] / predicted[-2:-1], "lifted map: last error ratio"),
+        # The last pass the point run completed, the same pass for the others.
+        last = len(run["ratios"])
+        for marker, errors, label in (
+            ("x", run["position_rms_m"], "point diagram"),
+            ("^", run.get("alternating_m"), "robot-free, alternating"),
+            ("+", run["predicted_m"], "lifted map"),
         ):
+            if errors is None:
+                continue
             axes.plot(
-                [run["kappa"]] * values.size,
-                values,
+                run["kappa"],
+                errors[last] / errors[last - 1],
                 marker,
                 color="k",
                 ms=5,
-                label=None if label in labelled else label,
+                mfc="none",
+                label=None if label in labelled else f"{label}: error ratio",
             )
             labelled.add(label)
     axes.axhline(1.0, color="k", lw=0.5)
@@ -283,13 +307,19 @@ def passes_table(report: dict) -> str:
                 + f" | {'-' if turn is None else f'{turn:.3g}'} |"
             )
     for run in report.get("simulated", []):
-        lines.append(
-            f"point diagram kappa {run['kappa']:g}: RMS "
+        line = (
+            f"kappa {run['kappa']:g}: point diagram RMS "
             + ", ".join(f"{1e3 * e:.2f}" for e in run["position_rms_m"])
             + " mm; lifted map "
             + ", ".join(f"{1e3 * e:.2f}" for e in run["predicted_m"])
             + " mm"
         )
+        if "alternating_m" in run:
+            line += "; robot-free alternating " + ", ".join(
+                f"{1e3 * e:.2f}" for e in run["alternating_m"]
+            )
+            line += " mm"
+        lines.append(line)
     return "\n".join(lines)
 
 

@@ -326,6 +326,63 @@ def reference_pass(
     return state[: 6 * n].reshape(n, 6)[:, :3].copy()
 
 
+def rollout_error(policy: CartesianDmp, profile: PassProfile, model: PassModel):
+    """RMS |T - p| [m] over the pass up to the end of the path, p from the
+    policy's own forward rollout (RK4), independent of the map's lag."""
+    ticks = profile.progress.size
+    rollout = policy.rollout(
+        model.time_step, model.nu, duration=ticks * model.time_step
+    )
+    on_path = profile.progress < 1.0
+    error = profile.intended[on_path] - rollout.p[:-1][on_path]
+    return float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
+
+
+def alternating_passes(
+    dmp: CartesianDmp, profile: PassProfile, model: PassModel, kappa, passes: int
+):
+    """Passes forward and back on the CDMP and learner that run, robot-free.
+
+    As :func:`reference_pass`, but the passes alternate as in the point
+    diagram: nu = +-model.nu, and at each sign change :meth:`RlsCore.update`
+    resynchronises the CDMP about to run and resets P (text after eq 26).
+    The displacement is D (T - p_d) with D and T of the forward profile at
+    the CDMP's progress.  Returns the :func:`rollout_error` of the policy
+    before and after each pass (passes + 1,).
+    """
+    n = dmp.num_kernels
+    core = RlsCore(dmp, _learner_params(dmp, model, kappa), model.time_step)
+    K_l = np.array(core.params.K_l)
+    state = core.initial_state()
+    x = dmp.initial_state()
+    half = 7 * n + 7
+    ticks = profile.progress.size
+    errors = [rollout_error(dmp, profile, model)]
+    for j in range(passes):
+        nu = model.nu if j % 2 == 0 else -model.nu
+        offset = 0 if nu > 0.0 else half
+        for _ in range(ticks):
+            # The step uses the coming CDMP's weights before this tick's
+            # update, as the RefinementStack does.
+            weights = StepWeights(state[offset : offset + half].copy(), n)
+            progress = dmp.progress(x[IDX.s], x[IDX.direction])
+            i = min(int(np.searchsorted(profile.progress, progress)), ticks - 1)
+            d = np.zeros(6)
+            d[:3] = profile.D[i] @ (profile.intended[i] - x[IDX.p])
+            kernel_vector = dmp.kernels.forcing_vector(x[IDX.s])
+            core.update(
+                state,
+                nu,
+                x[IDX.direction],
+                lambda kernel_vector=kernel_vector: kernel_vector,
+                lambda d=d: d,
+                K_l,
+            )
+            x = dmp.step(x, nu, model.time_step, (weights, weights))
+        errors.append(rollout_error(core.refined_policy(state), profile, model))
+    return errors
+
+
 def _learner_params(dmp: CartesianDmp, model: PassModel, kappa) -> RlsParams:
     """Eqs (25)-(26) as the model runs them: position gain only."""
     K_l = np.zeros(6)
@@ -367,12 +424,14 @@ __all__ = [
     "PASS_DISPLACEMENTS",
     "PassModel",
     "PassProfile",
+    "alternating_passes",
     "displacement_matrix",
     "lifted_pass",
     "pass_profile",
     "path_errors",
     "position_weights",
     "reference_pass",
+    "rollout_error",
     "spectral_radius",
     "with_position_weights",
 ]

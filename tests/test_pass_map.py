@@ -127,21 +127,8 @@ def test_cli_writes_the_report_and_figure(tmp_path, monkeypatch, capsys, quick):
     assert report["loop"] == "passes"
     assert (out / "passes_spectral_radius.png").stat().st_size > 0
     printed = capsys.readouterr().out
-    assert ("--quick leaves out: the point-diagram runs" in printed) == quick
+    assert ("--quick leaves out: the point-diagram and robot-free" in printed) == quick
     assert "| kernel | d'' | 0.9000 | 1.1000 | 0.5 |" in printed
-
-
-def _aligned_error(dmp, W, profile, model):
-    """RMS |T - p| over the pass of the policy with weights W, from the
-    CDMP's own rollout (RK4), independent of the map's lag model."""
-    policy = pass_map.with_position_weights(dmp, W)
-    ticks = profile.progress.size
-    rollout = policy.rollout(
-        model.time_step, model.nu, duration=ticks * model.time_step
-    )
-    on_path = profile.progress < 1.0
-    error = profile.intended[on_path] - rollout.p[:-1][on_path]
-    return float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
 
 
 @pytest.mark.slow
@@ -158,12 +145,20 @@ def test_predicted_turn_of_the_papers_regressor_against_the_passes_it_runs(dmp, 
     for j, kappa in enumerate(kappas):
         predicted = pass_map.path_errors(dmp, profile, M[j], b[j], 5)
         W = pass_map.position_weights(dmp)
-        simulated = [_aligned_error(dmp, W, profile, model)]
+        simulated = [
+            pass_map.rollout_error(
+                pass_map.with_position_weights(dmp, W), profile, model
+            )
+        ]
         for _ in range(5):
             W = pass_map.reference_pass(
                 dmp, profile, model, kappa, pass_map.with_position_weights(dmp, W)
             )
-            simulated.append(_aligned_error(dmp, W, profile, model))
+            simulated.append(
+                pass_map.rollout_error(
+                    pass_map.with_position_weights(dmp, W), profile, model
+                )
+            )
         # The lag's discretisation differs from RK4 by ~0.2 % of a pass's
         # change and compounds over the passes; 10 % per pass still tells a
         # falling error from one that grows 18 % a pass (the prediction at
