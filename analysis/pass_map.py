@@ -48,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kinrefine.diagrams.point_refinement import FS_MIN_SPEED
 from kinrefine.systems.cdmp import IDX, CartesianDmp, StepWeights
 from kinrefine.systems.displacements import normal_plane_displacement
 from kinrefine.systems.rls_learner import (
@@ -62,10 +63,6 @@ from kinrefine.systems.rls_learner import (
 
 PASS_DISPLACEMENTS = ("d", "d_prime", "d_double_prime")
 """The displacements of eqs (21), (22) and (24)."""
-
-MIN_TANGENT_SPEED = 0.01
-"""Path speed at nu = 1 below which the tangent is held [m/s] (the point
-diagram's Frenet-Serret threshold)."""
 
 
 @dataclass(frozen=True)
@@ -210,7 +207,7 @@ def pass_profile(dmp: CartesianDmp, target, model: PassModel) -> PassProfile:
     tangent = np.zeros((ticks, 3))
     held = None
     for k in range(ticks):
-        if speed[k] > MIN_TANGENT_SPEED:
+        if speed[k] > FS_MIN_SPEED:  # the point diagram's frame holds below it
             held = nominal.v[k] / np.linalg.norm(nominal.v[k])
         tangent[k] = held if held is not None else np.nan
     first = np.flatnonzero(~np.isnan(tangent[:, 0]))[0]
@@ -420,7 +417,6 @@ def spectral_radius(M) -> np.ndarray:
 
 
 __all__ = [
-    "MIN_TANGENT_SPEED",
     "PASS_DISPLACEMENTS",
     "PassModel",
     "PassProfile",
