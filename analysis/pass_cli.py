@@ -264,7 +264,14 @@ def plot_passes_report(report: dict, out: Path) -> list[Path]:
         ylabel="spectral radius / error ratio per pass",
         title="pass-to-pass map of eqs (25)-(26)",
     )
-    axes.legend(fontsize=5, ncol=2)
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+
+    # Plain numbers on the log axis (0.9, 2, 5), not 5 x 10^0.
+    axes.set_yticks((0.9, 1.0, 1.5, 2.0, 3.0, 5.0))
+    axes.yaxis.set_major_formatter(ScalarFormatter())
+    axes.yaxis.set_minor_formatter(NullFormatter())
+    axes.legend(fontsize=5, ncol=2, title="marks: the point run's last pass")
+    axes.get_legend().get_title().set_fontsize(5)
     return save_figure(figure, out / "passes_spectral_radius")
 
 
