@@ -81,6 +81,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
 from kinrefine.diagrams.path_plots import draw_policy_paths, pass_policies
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
+from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.diagrams.scenario_files import (
     check_choice,
     check_integer,
@@ -1015,6 +1016,7 @@ def run_dual_lwr_poles(
             :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
     scenario = DualLwrPolesScenario() if scenario is None else scenario
+    check_scenario_bounds(scenario, "dual-lwr-poles")
     wall_start = time.perf_counter()
     poles = make_poles_station(
         scenario, scenario.quick_passes if quick else scenario.passes

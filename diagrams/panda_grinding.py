@@ -57,6 +57,7 @@ from kinrefine.diagrams.point_refinement import (
     speed_profile_from_logs,
     write_metrics,
 )
+from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.diagrams.scenario_files import (
     check_integer,
     check_knots,
@@ -712,6 +713,7 @@ def run_panda_grinding(
             e.g. a :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
     scenario = PandaGrindingScenario() if scenario is None else scenario
+    check_scenario_bounds(scenario, "panda-grinding")
     dmp = fit_policy(scenario)
     replay_logs = {}
     metrics = {"scenario": _scenario_dict(scenario)}

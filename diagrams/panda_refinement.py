@@ -66,6 +66,7 @@ from kinrefine.diagrams.point_refinement import (
     speed_profile_from_logs,
     write_metrics,
 )
+from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.diagrams.scenario_files import (
     check_choice,
     check_integer,
@@ -610,6 +611,7 @@ def run_panda_pih(
     :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
     scenario = PandaPihScenario() if scenario is None else scenario
+    check_scenario_bounds(scenario, "panda-pih")
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
     station = make_panda_station(dmp, scenario)

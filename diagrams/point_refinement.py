@@ -60,6 +60,7 @@ from kinrefine.diagrams.pass_plan import (
     expected_plan_durations,
     run_pass_plan,
 )
+from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.models.files import atomic_write_text
 from kinrefine.models.quaternions import rotation_angle_between
@@ -711,6 +712,7 @@ def run_point_refinement(
     leg plan, :class:`~kinrefine.diagrams.pass_plan.LegProgress`), e.g. an
     :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
+    check_scenario_bounds(scenario, "point")
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
     handles = make_point_diagram(dmp, scenario, fused=fused, backend=backend)

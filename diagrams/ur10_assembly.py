@@ -60,6 +60,7 @@ from kinrefine.diagrams.path_plots import (
     pass_policies,
 )
 from kinrefine.diagrams.point_refinement import policy_error, write_metrics
+from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.diagrams.scenario_files import (
     check_integer,
     check_number,
@@ -879,6 +880,7 @@ def run_ur10_assembly(
     :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
     scenario = Ur10AssemblyScenario() if scenario is None else scenario
+    check_scenario_bounds(scenario, "ur10-assembly")
     dmp = fit_policy(scenario)
     station = make_ur10_station(dmp, scenario)
     run = start_run(station)

@@ -135,9 +135,12 @@ class RefinementStack(LearnerGain, LeafSystem):
         fault: 1.0 if the last tick's phase controller or displacement saw a
             non-finite or non-unit input (then nu = 0, d = 0), if the
             learner's update was refused by its divergence guard (weights
-            or P non-finite, or a diagonal of P not positive: the last good
-            weights are kept), or if the CDMP's step of finite inputs was
-            not finite (the pose is held), else 0.0 (1,).
+            or P non-finite, or a diagonal of P not positive) or by its
+            envelope guard (the policy's rest position at the current phase
+            taken farther than ``rls_params.envelope_m`` from the original
+            policy's, :func:`~kinrefine.systems.rls_learner.leaves_envelope`):
+            the last good weights are kept; or if the CDMP's step of finite
+            inputs was not finite (the pose is held), else 0.0 (1,).
 
     Args:
         dmp: the policy to refine.

@@ -73,6 +73,10 @@ def wrench_gain(
     return gain
 
 
+DEFAULT_ENVELOPE_M = 0.25
+"""The envelope guard's default distance [m] (:attr:`RlsParams.envelope_m`)."""
+
+
 @dataclass(frozen=True)
 class RlsParams:
     """Parameters of eqs (25)-(26).
@@ -88,6 +92,12 @@ class RlsParams:
         regressor: one of :data:`REGRESSORS` (module docstring).
         learn_while_stopped: learn while the phase is stopped at the end of
             the path (module docstring, "End pose").
+        envelope_m: the envelope guard [m] (:func:`leaves_envelope`): an
+            update that takes the policy's rest position at the current
+            phase farther than this from the original policy's is refused.  None
+            or inf switches it off.  The default, 0.25 m, is about eight
+            times the largest refinement of the scenarios (~30 mm), see
+            docs/bad_inputs.md.
     """
 
     K_l: tuple = (0.0,) * 6
@@ -95,6 +105,7 @@ class RlsParams:
     gamma: float = 1.0
     regressor: str = "filtered"
     learn_while_stopped: bool = True
+    envelope_m: float | None = DEFAULT_ENVELOPE_M
 
     def __post_init__(self):
         K_l = np.asarray(self.K_l, dtype=float)
@@ -105,6 +116,14 @@ class RlsParams:
             raise ValueError(f"forgetting must be in (0, 1], got {self.forgetting!r}")
         if not (math.isfinite(self.gamma) and self.gamma > 0.0):
             raise ValueError(f"gamma must be positive, got {self.gamma!r}")
+        envelope = math.inf if self.envelope_m is None else self.envelope_m
+        if isinstance(envelope, bool) or not (
+            isinstance(envelope, (int, float)) and envelope > 0.0
+        ):
+            raise ValueError(
+                f"envelope_m must be a positive distance [m] or None, "
+                f"got {self.envelope_m!r}"
+            )
         if self.regressor not in REGRESSORS:
             choices = ", ".join(REGRESSORS)
             raise ValueError(
@@ -146,6 +165,48 @@ def learner_healthy(W, P) -> bool:
     if not np.all(np.isfinite(W)) or not np.all(np.isfinite(P)):
         return False
     return bool(np.all(np.diagonal(P) > 0.0))
+
+
+def envelope_distance_sq(x, W, W_origin, g_p, g_p_origin, alpha_beta) -> float:
+    """Squared distance [m^2] between two policies' rest positions at phase s.
+
+    At rest eq (1) with eq (8) settles to p = g_p + x(s)^T W_p / (alpha_z
+    beta_z) (the equilibrium :meth:`CartesianDmp.end_pose` takes at s_end):
+    this is the distance between that point of the policy (W, g_p) and of
+    (W_origin, g_p_origin), the difference of the weights taken first
+    (no cancellation between two large forcings).
+
+    Args:
+        x: x(s) (N,) of the running CDMP (the unfiltered kernel vector).
+        W, W_origin: (N, 6) forcing weights [W_p W_o]; W_p gives the position.
+        g_p, g_p_origin: (3,) position goals.
+        alpha_beta: alpha_z beta_z.
+    """
+    # All six columns: one subtraction and one product of contiguous arrays
+    # are cheaper at 1 kHz than slicing W_p out first.
+    offset = (x @ (W - W_origin))[:3] / alpha_beta + (g_p - g_p_origin)
+    return float(offset @ offset)
+
+
+def leaves_envelope(
+    x, W, W_before, W_origin, g_p, g_p_origin, alpha_beta, envelope_m
+) -> bool:
+    """The envelope guard of one update (beyond the paper).
+
+    True when the update W_before -> W puts the policy's rest position at
+    the current phase farther than ``envelope_m`` from the original
+    policy's (:func:`envelope_distance_sq`) *and* farther than it was
+    before the update: a policy that is already outside (a refit at a
+    direction change can end there) may still learn its way back.  A
+    non-finite distance is outside.  ``envelope_m`` = inf switches it off.
+    """
+    if envelope_m == math.inf:
+        return False
+    after = envelope_distance_sq(x, W, W_origin, g_p, g_p_origin, alpha_beta)
+    if after <= envelope_m * envelope_m:
+        return False
+    before = envelope_distance_sq(x, W_before, W_origin, g_p, g_p_origin, alpha_beta)
+    return not after <= before
 
 
 class RlsCore:
@@ -192,6 +253,19 @@ class RlsCore:
         self._psi = slice(self._phi_rate.stop, self._phi_rate.stop + 6)
         self._psi_rate = slice(self._psi.stop, self._psi.stop + 6)
         self.size = self._psi_rate.stop
+        # The original policy, the centre of the envelope guard: per CDMP
+        # (keyed by its offset in the weights vector) W_p and g_p.
+        self._envelope = (
+            math.inf if params.envelope_m is None else float(params.envelope_m)
+        )
+        origin = dmp.weights_vector()
+        self._origin = {
+            offset: (
+                origin[offset : offset + 6 * n].reshape(n, 6),
+                origin[offset + 7 * n : offset + 7 * n + 3],
+            )
+            for offset in (0, 7 * n + 7)
+        }
         # Displacement per unit of forcing: 1 / (alpha_z beta_z (1,1,1,2,2,2)).
         self._displacement_per_forcing = 1.0 / (self._alpha_beta * ROTATION_FACTOR)
 
@@ -267,7 +341,8 @@ class RlsCore:
 
         Returns:
             True when this tick's update was refused by the divergence guard
-            (:func:`learner_healthy`): the weights and P are left as they
+            (:func:`learner_healthy`) or the envelope guard
+            (:func:`leaves_envelope`): the weights and P are left as they
             were before it, the last good policy.
         """
         active = state[self.direction_index]
@@ -309,8 +384,8 @@ class RlsCore:
         size = 7 * n + 7
         offset = 0 if active > 0.0 else size
         W = state[offset : offset + 6 * n].reshape(n, 6)
+        kernel = x
         if self._filtered:
-            kernel = x
             x = self._filter_regressor(state, kernel, abs(nu))
             if self._augmented:
                 d = self._augmented_error(state, kernel, x, abs(nu), W, d)
@@ -320,7 +395,17 @@ class RlsCore:
             return False
         W_before, P_before = W.copy(), P.copy()
         rls_step(W, P, x, d, K_l, self.params.forgetting, self._trace_cap)
-        if not learner_healthy(W, P):
+        W_origin, g_p_origin = self._origin[offset]
+        if not learner_healthy(W, P) or leaves_envelope(
+            kernel,
+            W,
+            W_before,
+            W_origin,
+            state[offset + 7 * n : offset + 7 * n + 3],
+            g_p_origin,
+            self._alpha_beta,
+            self._envelope,
+        ):
             W[:] = W_before
             P[:] = P_before
             return True
@@ -396,6 +481,7 @@ class RlsLearner(LearnerGain, LeafSystem):
         - weights
         - P_trace
         - resynchronisations
+        - fault
 
     Ports:
         kernel_vector: x(s) (N,) of the running CDMP (from the CDMP system).
@@ -406,6 +492,10 @@ class RlsLearner(LearnerGain, LeafSystem):
         weights: both CDMPs' parameters (2 (7 N + 7),).
         P_trace: trace(P) (1,), for monitoring the adaptation gain.
         resynchronisations: how many times a CDMP was refitted (1,).
+        fault: 1.0 if the last tick's update was refused by the divergence
+            guard (:func:`learner_healthy`) or the envelope guard
+            (:func:`leaves_envelope`): the weights are the last good ones;
+            else 0.0 (1,).
 
     Args:
         dmp: the policy to refine (its weights are the initial state).
@@ -427,7 +517,8 @@ class RlsLearner(LearnerGain, LeafSystem):
         self._core = RlsCore(dmp, params, time_step)
         core = self._core
         n = dmp.num_kernels
-        self.DeclareDiscreteState(core.initial_state())
+        # State: the learner's (RlsCore), then the fault flag.
+        self.DeclareDiscreteState(np.append(core.initial_state(), 0.0))
         self._x_port = self.DeclareVectorInputPort("kernel_vector", n)
         self._direction_port = self.DeclareVectorInputPort("direction", 1)
         self._nu_port = self.DeclareVectorInputPort("nu", 1)
@@ -463,6 +554,14 @@ class RlsLearner(LearnerGain, LeafSystem):
             ),
             prerequisites_of_calc=state_only,
         )
+        self.DeclareVectorOutputPort(
+            "fault",
+            1,
+            lambda context, output: output.SetAtIndex(
+                0, context.get_discrete_state_vector().value()[core.size]
+            ),
+            prerequisites_of_calc=state_only,
+        )
 
     @property
     def params(self) -> RlsParams:
@@ -473,8 +572,10 @@ class RlsLearner(LearnerGain, LeafSystem):
         return self._core.refined_policy(context.get_discrete_state_vector().value())
 
     def _update(self, context, discrete_state):
-        self._core.update(
-            discrete_state.get_mutable_vector().get_mutable_value(),
+        state = discrete_state.get_mutable_vector().get_mutable_value()
+        core = self._core
+        state[core.size] = core.update(
+            state[: core.size],
             float(self._nu_port.Eval(context)[0]),
             float(self._direction_port.Eval(context)[0]),
             lambda: self._x_port.Eval(context),

@@ -18,8 +18,8 @@ What is *not* bit-identical, and why (the tests' tolerances follow from it):
   library, as ``math.exp`` does.  The kernels' Gaussian kernels Psi_j(s)
   therefore differ from :class:`PhaseKernels` by up to 1 ulp.
 * **BLAS sums.**  ``psi @ stacked``, ``P @ x``, ``x @ Px``,
-  ``dpsi @ w_nu`` and the augmented error's ``x @ W`` and ``phi @ W`` in
-  the Python code run in OpenBLAS, whose kernels order
+  ``dpsi @ w_nu``, the augmented error's ``x @ W`` and ``phi @ W`` and the
+  envelope guard's distance in the Python code run in OpenBLAS, whose kernels order
   (and fuse) the products differently from the plain sequential sums here.
   numpy's own reductions (``sum``, ``trace``) are reproduced exactly
   (:func:`pairwise_sum`, numpy's pairwise summation).
@@ -64,8 +64,9 @@ TICK_DONE = 0
 
 TICK_FAULT = 2
 """The learner's update was refused by the divergence guard
-(:func:`~kinrefine.systems.rls_learner.learner_healthy`): its weights and P
-are those before it, and the tick's fault flag is raised."""
+(:func:`~kinrefine.systems.rls_learner.learner_healthy`) or the envelope
+guard (:func:`~kinrefine.systems.rls_learner.leaves_envelope`): its weights
+and P are those before it, and the tick's fault flag is raised."""
 
 TICK_SWITCH = 1
 """nu changed sign against the learner's running CDMP: everything but the
@@ -101,7 +102,11 @@ MIN_SPEED, MIN_NORMAL_ACCELERATION, MIN_ANGULAR_SPEED = range(3)
     FILTER_ALPHA_Z,
     FILTER_ALPHA_BETA,
     AUGMENTED,
-) = range(8)
+    ENVELOPE,
+    ORIGIN,
+) = range(10)
+"""``ORIGIN`` is where the original policy's weights vector (2 (7 N + 7),
+the centre of the envelope guard) starts: the rest of the array."""
 
 # Offsets in the CDMP state (StateIndex) and the stack's state.
 _S, _DIRECTION, _SPEED = 13, 14, 15
@@ -155,9 +160,12 @@ def rls_parameters(
 ) -> np.ndarray:
     """lambda, the trace cap N gamma, the regressor and gating flags, the
     period [s], the filtered regressor's gains alpha_z, alpha_z beta_z and
-    the augmented-error flag (``FILTERED`` is set for it too: it uses phi)."""
+    the augmented-error flag (``FILTERED`` is set for it too: it uses phi),
+    the envelope guard's distance [m] (inf when off) and, from ``ORIGIN``
+    on, the original policy's weights vector."""
     gains = dmp.gains
-    return np.array(
+    envelope = math.inf if params.envelope_m is None else float(params.envelope_m)
+    scalars = np.array(
         (
             params.forgetting,
             dmp.num_kernels * params.gamma,
@@ -167,8 +175,10 @@ def rls_parameters(
             gains.alpha_z,
             gains.alpha_z * gains.beta_z,
             1.0 if params.regressor == "augmented" else 0.0,
+            envelope,
         )
     )
+    return np.concatenate((scalars, dmp.weights_vector()))
 
 
 LEARNER_EXTRA = 4 + 12
@@ -858,6 +868,7 @@ def learner_update(learner, nu, direction, s, d, K_l, c, neg_h, rls_params, tau)
         return TICK_DONE
     x = np.empty(n)
     forcing_vector(s, c, neg_h, x)
+    kernel = x.copy()
     # sum(x) = s (eq 10): the phase, which stops at the ends of the path.
     phase = pairwise_sum(x, 0, n, 1)
     moved = phase != learner[phase_index]
@@ -875,7 +886,6 @@ def learner_update(learner, nu, direction, s, d, K_l, c, neg_h, rls_params, tau)
         dsigma = abs(nu) * rls_params[TIME_STEP] / tau
         alpha_z = rls_params[FILTER_ALPHA_Z]
         alpha_beta = rls_params[FILTER_ALPHA_BETA]
-        kernel = x.copy()
         for j in range(n):
             phi = learner[phi_start + j]
             rate = learner[rate_start + j]
@@ -913,7 +923,18 @@ def learner_update(learner, nu, direction, s, d, K_l, c, neg_h, rls_params, tau)
     W_before = W.copy()
     P_before = P.copy()
     rls_step(W, P, x, error, K_l, rls_params[FORGETTING], rls_params[TRACE_CAP])
-    if not learner_healthy(W, P):
+    origin = rls_params[ORIGIN + offset : ORIGIN + offset + 6 * n].reshape(n, 6)
+    goal = offset + 7 * n
+    if not learner_healthy(W, P) or leaves_envelope(
+        kernel,
+        W,
+        W_before,
+        origin,
+        learner[goal : goal + 3],
+        rls_params[ORIGIN + goal : ORIGIN + goal + 3],
+        rls_params[FILTER_ALPHA_BETA],
+        rls_params[ENVELOPE],
+    ):
         W[:, :] = W_before
         P[:, :] = P_before
         return TICK_FAULT
@@ -935,6 +956,32 @@ def learner_healthy(W, P):
             if not math.isfinite(P[i, j]):
                 return False
     return True
+
+
+@njit_cached
+def envelope_distance_sq(x, W, W_origin, g_p, g_p_origin, alpha_beta):
+    """:func:`~kinrefine.systems.rls_learner.envelope_distance_sq` (the
+    forcing's sums in sequence, not OpenBLAS's order)."""
+    distance_sq = 0.0
+    for k in range(3):
+        forcing = 0.0
+        for j in range(x.shape[0]):
+            forcing += x[j] * (W[j, k] - W_origin[j, k])
+        offset = forcing / alpha_beta + (g_p[k] - g_p_origin[k])
+        distance_sq += offset * offset
+    return distance_sq
+
+
+@njit_cached
+def leaves_envelope(x, W, W_before, W_origin, g_p, g_p_origin, alpha_beta, envelope_m):
+    """:func:`~kinrefine.systems.rls_learner.leaves_envelope`."""
+    if envelope_m == math.inf:
+        return False
+    after = envelope_distance_sq(x, W, W_origin, g_p, g_p_origin, alpha_beta)
+    if after <= envelope_m * envelope_m:
+        return False
+    before = envelope_distance_sq(x, W_before, W_origin, g_p, g_p_origin, alpha_beta)
+    return not after <= before
 
 
 # -------------------------------------------------------------- the tick

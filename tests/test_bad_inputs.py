@@ -1028,3 +1028,76 @@ def test_both_backends_guard_the_learner_alike(W_entry, P_diagonal, healthy):
     P[4, 4] = P_diagonal
     assert learner_healthy(W, P) is healthy
     assert stack_kernel.learner_healthy(W, P) is healthy
+
+
+# ------------------------------------------------- the Python API's bounds
+@pytest.mark.parametrize(
+    ("module", "runner", "scenario_class", "change", "builders", "needles"),
+    [
+        (
+            "point_refinement",
+            "run_point_refinement",
+            "PointScenario",
+            {"tool_mass_kg": 1e-12},
+            ["make_point_diagram"],
+            ["point.tool_mass_kg must be in [0.001, 1000] kg", "1e-12"],
+        ),
+        (
+            "panda_refinement",
+            "run_panda_pih",
+            "PandaPihScenario",
+            {"gamma": 1e308},
+            ["make_panda_station"],
+            ["panda-pih.gamma must be in [0, 1000]", "1e+308"],
+        ),
+        (
+            "panda_grinding",
+            "run_panda_grinding",
+            "PandaGrindingScenario",
+            {"gamma": 1e308},
+            ["fit_policy"],
+            ["panda-grinding.gamma must be in [0, 1000]", "1e+308"],
+        ),
+        (
+            "ur10_assembly",
+            "run_ur10_assembly",
+            "Ur10AssemblyScenario",
+            {"part_mass_kg": 1e-12},
+            ["fit_policy", "make_ur10_station"],
+            ["ur10-assembly.part_mass_kg must be in [0.001, 1000] kg", "1e-12"],
+        ),
+        (
+            "dual_lwr",
+            "run_dual_lwr_poles",
+            "DualLwrPolesScenario",
+            {"gamma": 1e308},
+            ["make_poles_station"],
+            ["dual-lwr-poles.gamma must be in [0, 1000]", "1e+308"],
+        ),
+    ],
+    ids=["point", "panda-pih", "panda-grinding", "ur10-assembly", "dual-lwr-poles"],
+)
+def test_python_api_runner_checks_the_bounds_first(
+    module, runner, scenario_class, change, builders, needles, monkeypatch
+):
+    """A scenario dataclass built in Python passes its own sign checks but
+    not the scenario files' bounds: the runner refuses it, with the message
+    the file and the command line give, before it fits or builds anything."""
+    import dataclasses
+    import importlib
+
+    scenarios = importlib.import_module(f"kinrefine.diagrams.{module}")
+
+    def started(*args, **kwargs):
+        raise AssertionError("the runner built something before the bounds check")
+
+    monkeypatch.setattr(CartesianDmp, "fit", started)
+    for name in builders:
+        monkeypatch.setattr(scenarios, name, started)
+    scenario = dataclasses.replace(getattr(scenarios, scenario_class)(), **change)
+    start = time.perf_counter()
+    with pytest.raises(ValueError) as refused:
+        getattr(scenarios, runner)(scenario)
+    assert time.perf_counter() - start < 1.0
+    for needle in needles:
+        assert needle in str(refused.value)
