@@ -2,11 +2,14 @@
 
 The scenario dataclasses check signs and types; :data:`BOUNDS` adds the
 ranges outside which a run is meaningless or its integration breaks, one
-row per kind of field (matched on the field's own name, at any depth), with
-the reason.  :func:`check_scenario_bounds` walks a scenario and raises a
-ValueError naming the dotted key and the range; :func:`load_scenario
-<kinrefine.diagrams.scenario_files.load_scenario>` and ``kinrefine
-simulate`` call it before anything is built.
+row per kind of field (matched on the field's own name, or on
+``parent.name`` where one name means different things, at any depth), with
+the reason; the first row that matches applies.
+:func:`check_scenario_bounds` walks a scenario and raises a ValueError
+naming the dotted key, the range and the value; :func:`load_scenario
+<kinrefine.diagrams.scenario_files.load_scenario>`, ``kinrefine simulate``
+and every scenario's runner (``run_point_refinement``, ...) call it before
+anything is built.
 """
 
 from __future__ import annotations
@@ -27,6 +30,40 @@ class Bound(NamedTuple):
 
 
 BOUNDS = (
+    Bound(
+        r"operator\.translational_stiffness",
+        10.0,
+        1e6,
+        "N/m",
+        "the hand's stiffness k divides the K_l of the wrench displacement d' "
+        "(eq 22, wrench_gain: alpha_z beta_z kappa / k, 0.72 kappa at 800 N/m): "
+        "below 10 N/m, a tenth of a relaxed arm's, K_l passes 58 kappa; "
+        "above 1e6 as every stiffness",
+    ),
+    Bound(
+        r"operator\.rotational_stiffness",
+        0.1,
+        1e6,
+        "N m/rad",
+        "it divides the rotational K_l of d' as the translational one does "
+        "(the scenarios' hands: 10-30 N m/rad)",
+    ),
+    Bound(
+        r"push_gain",
+        0.0,
+        5e3,
+        "N per unit progress",
+        "the hand's push is push_gain times its lead: 5000 gives 500 N at the "
+        "default maximum lead of 0.1, beyond what a person pushes",
+    ),
+    Bound(
+        r"arm_gains\.(translational|rotational)",
+        0.0,
+        1e6,
+        "N/m or N m/rad",
+        "an arm's impedance stiffness: above 1e6 the explicit 1 kHz tick of "
+        "a 1 kg tool is unstable (sqrt(K/m) dt > 2 from 4e6 N/m)",
+    ),
     Bound(
         r".*mass_kg",
         1e-3,
@@ -61,7 +98,15 @@ BOUNDS = (
         "P = gamma I at each reset; gamma = 10 already diverges the learner, "
         "and 1e308 overflows P on the first update",
     ),
-    Bound(r".*learning_fraction", 0.0, 1.0, "", "kappa is a fraction"),
+    Bound(
+        r".*learning_fraction",
+        0.0,
+        1.0,
+        "",
+        "kappa is the fraction of a displacement one update absorbs "
+        "(K_l = alpha_z beta_z kappa, displacement_gain): above 1 every update "
+        "overshoots, and the paper's regressor diverges over passes already at 1",
+    ),
     Bound(
         r"k[1-4]",
         0.0,
@@ -102,14 +147,21 @@ def check_scenario_bounds(scenario, prefix: str = "") -> None:
     """Raise ValueError naming ``prefix.key`` when a numeric field of the
     dataclass ``scenario`` (or of one nested in it) is outside its row of
     :data:`BOUNDS`."""
+    parent = prefix.rpartition(".")[2]
     for item in dataclasses.fields(scenario):
         key = f"{prefix}.{item.name}" if prefix else item.name
         value = getattr(scenario, item.name)
         if dataclasses.is_dataclass(value) and not isinstance(value, type):
             check_scenario_bounds(value, key)
             continue
+        names = (item.name, f"{parent}.{item.name}")
         bound = next(
-            (row for row in BOUNDS if re.fullmatch(row.pattern, item.name)), None
+            (
+                row
+                for row in BOUNDS
+                if any(re.fullmatch(row.pattern, name) for name in names)
+            ),
+            None,
         )
         if bound is not None:
             _check(key, value, bound)

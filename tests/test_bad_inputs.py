@@ -635,6 +635,44 @@ SCENARIO_CASES = [
         ["ur10-assembly.contact_stiffness must be in [0, 1e+06]"],
     ),
     ("part-mass-zero", "dual-lwr-poles:\n  part_mass_kg: 0.0\n", ["part_mass_kg"]),
+    # The gains that had a lower bound only.  kappa bounds K_l (displacement
+    # variants: alpha_z beta_z kappa); the hand's stiffness, which divides
+    # the K_l of d', bounds it for the wrench variants.
+    (
+        "free-space-learning-fraction-1.5",
+        "ur10-assembly:\n  free_space_learning_fraction: 1.5\n",
+        ["ur10-assembly.free_space_learning_fraction must be in [0, 1]", "got 1.5"],
+    ),
+    (
+        "operator-stiffness-1",
+        "point:\n  variant: b\n  operator:\n    translational_stiffness: 1.0\n",
+        [
+            "point.operator.translational_stiffness must be in [10, 1e+06] N/m",
+            "got 1.0",
+        ],
+    ),
+    (
+        "operator-rotational-stiffness-0",
+        "ur10-assembly:\n  operator:\n    rotational_stiffness: 0.0\n",
+        [
+            "ur10-assembly.operator.rotational_stiffness must be in [0.1, 1e+06]",
+            "N m/rad, got 0.0",
+        ],
+    ),
+    (
+        "push-gain-1e9",
+        "point:\n  operator:\n    push_gain: 1.0e+9\n",
+        ["point.operator.push_gain must be in [0, 5000]", "got 1000000000.0"],
+    ),
+    (
+        "arm-gains-1e9",
+        "dual-lwr-poles:\n  station:\n    arm_gains:\n"
+        "      translational: [1.0e+9, 500.0, 500.0]\n",
+        [
+            "dual-lwr-poles.station.arm_gains.translational[0] must be in [0, 1e+06]",
+            "got 1000000000.0",
+        ],
+    ),
     ("unknown-key", "point:\n  gama: 1.0\n", ["unknown key point.gama", "gamma"]),
     ("two-kinds", "point: {}\npanda-pih: {}\n", ["one top-level key"]),
     ("wrong-type", "point:\n  gamma: fast\n", ["point.gamma: expected a number"]),
@@ -1028,6 +1066,27 @@ def test_both_backends_guard_the_learner_alike(W_entry, P_diagonal, healthy):
     P[4, 4] = P_diagonal
     assert learner_healthy(W, P) is healthy
     assert stack_kernel.learner_healthy(W, P) is healthy
+
+
+def test_the_hands_bound_is_the_operators_only():
+    """``translational_stiffness`` names the hand's spring under ``operator``
+    and the tool's impedance at the top of a point scenario: the hand's
+    lower bound (it divides K_l of d') is matched on ``operator.``, and an
+    impedance of 1 N/m stays allowed."""
+    import dataclasses
+
+    from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
+
+    scenario = point_refinement.PointScenario(
+        variant="b", translational_stiffness=[1.0, 1.0, 1.0]
+    )
+    check_scenario_bounds(scenario, "point")
+    limp = dataclasses.replace(
+        scenario,
+        operator=dataclasses.replace(scenario.operator, translational_stiffness=1.0),
+    )
+    with pytest.raises(ValueError, match=r"point\.operator\.translational_stiffness"):
+        check_scenario_bounds(limp, "point")
 
 
 # ------------------------------------------------- the Python API's bounds
