@@ -1090,60 +1090,110 @@ def test_the_hands_bound_is_the_operators_only():
 
 
 # ------------------------------------------------- the Python API's bounds
+def _replaced(scenario, dotted: str, value):
+    """``scenario`` with the field at the dotted path ``dotted`` replaced."""
+    import dataclasses
+
+    name, _, rest = dotted.partition(".")
+    if rest:
+        value = _replaced(getattr(scenario, name), rest, value)
+    return dataclasses.replace(scenario, **{name: value})
+
+
+API_CASES = [
+    (
+        "point",
+        "point_refinement",
+        "run_point_refinement",
+        "PointScenario",
+        {"tool_mass_kg": 1e-12},
+        ["make_point_diagram"],
+        ["point.tool_mass_kg must be in [0.001, 1000] kg", "1e-12"],
+    ),
+    (
+        # The hand's stiffness divides K_l of d' (variant b): 1e-3 N/m would
+        # make it 5.8e5 kappa.
+        "point-b-limp-hand",
+        "point_refinement",
+        "run_point_refinement",
+        "PointScenario",
+        {"variant": "b", "operator.translational_stiffness": 1e-3},
+        ["make_point_diagram"],
+        ["point.operator.translational_stiffness must be in [10, 1e+06] N/m", "0.001"],
+    ),
+    (
+        "panda-pih",
+        "panda_refinement",
+        "run_panda_pih",
+        "PandaPihScenario",
+        {"gamma": 1e308},
+        ["make_panda_station"],
+        ["panda-pih.gamma must be in [0, 1000]", "1e+308"],
+    ),
+    (
+        "panda-grinding",
+        "panda_grinding",
+        "run_panda_grinding",
+        "PandaGrindingScenario",
+        {"operator.push_gain": 1e9},
+        ["fit_policy"],
+        ["panda-grinding.operator.push_gain must be in [0, 5000]", "1000000000.0"],
+    ),
+    (
+        "ur10-assembly",
+        "ur10_assembly",
+        "run_ur10_assembly",
+        "Ur10AssemblyScenario",
+        {"part_mass_kg": 1e-12},
+        ["fit_policy", "make_ur10_station"],
+        ["ur10-assembly.part_mass_kg must be in [0.001, 1000] kg", "1e-12"],
+    ),
+    (
+        "ur10-assembly-limp-wrist-hand",
+        "ur10_assembly",
+        "run_ur10_assembly",
+        "Ur10AssemblyScenario",
+        {"operator.rotational_stiffness": 0.0},
+        ["fit_policy", "make_ur10_station"],
+        ["ur10-assembly.operator.rotational_stiffness must be in [0.1, 1e+06]"],
+    ),
+    (
+        "dual-lwr-poles",
+        "dual_lwr",
+        "run_dual_lwr_poles",
+        "DualLwrPolesScenario",
+        {"gamma": 1e308},
+        ["make_poles_station"],
+        ["dual-lwr-poles.gamma must be in [0, 1000]", "1e+308"],
+    ),
+    (
+        "dual-lwr-poles-arm-gains",
+        "dual_lwr",
+        "run_dual_lwr_poles",
+        "DualLwrPolesScenario",
+        {"station.arm_gains.translational": (1e9, 500.0, 500.0)},
+        ["make_poles_station"],
+        ["dual-lwr-poles.station.arm_gains.translational[0] must be in [0, 1e+06]"],
+    ),
+]
+
+
 @pytest.mark.parametrize(
-    ("module", "runner", "scenario_class", "change", "builders", "needles"),
-    [
-        (
-            "point_refinement",
-            "run_point_refinement",
-            "PointScenario",
-            {"tool_mass_kg": 1e-12},
-            ["make_point_diagram"],
-            ["point.tool_mass_kg must be in [0.001, 1000] kg", "1e-12"],
-        ),
-        (
-            "panda_refinement",
-            "run_panda_pih",
-            "PandaPihScenario",
-            {"gamma": 1e308},
-            ["make_panda_station"],
-            ["panda-pih.gamma must be in [0, 1000]", "1e+308"],
-        ),
-        (
-            "panda_grinding",
-            "run_panda_grinding",
-            "PandaGrindingScenario",
-            {"gamma": 1e308},
-            ["fit_policy"],
-            ["panda-grinding.gamma must be in [0, 1000]", "1e+308"],
-        ),
-        (
-            "ur10_assembly",
-            "run_ur10_assembly",
-            "Ur10AssemblyScenario",
-            {"part_mass_kg": 1e-12},
-            ["fit_policy", "make_ur10_station"],
-            ["ur10-assembly.part_mass_kg must be in [0.001, 1000] kg", "1e-12"],
-        ),
-        (
-            "dual_lwr",
-            "run_dual_lwr_poles",
-            "DualLwrPolesScenario",
-            {"gamma": 1e308},
-            ["make_poles_station"],
-            ["dual-lwr-poles.gamma must be in [0, 1000]", "1e+308"],
-        ),
-    ],
-    ids=["point", "panda-pih", "panda-grinding", "ur10-assembly", "dual-lwr-poles"],
+    ("module", "runner", "scenario_class", "changes", "builders", "needles"),
+    [case[1:] for case in API_CASES],
+    ids=[case[0] for case in API_CASES],
 )
 def test_python_api_runner_checks_the_bounds_first(
-    module, runner, scenario_class, change, builders, needles, monkeypatch
+    module, runner, scenario_class, changes, builders, needles, monkeypatch, tmp_path
 ):
     """A scenario dataclass built in Python passes its own sign checks but
     not the scenario files' bounds: the runner refuses it, with the message
-    the file and the command line give, before it fits or builds anything."""
-    import dataclasses
+    the file and the command line give (one line), before it fits or builds
+    anything (the functions that would are replaced by ones that fail the
+    test) and without writing a file (the dual-LWR runner's ``out_dir``
+    included)."""
     import importlib
+    import inspect
 
     scenarios = importlib.import_module(f"kinrefine.diagrams.{module}")
 
@@ -1153,10 +1203,22 @@ def test_python_api_runner_checks_the_bounds_first(
     monkeypatch.setattr(CartesianDmp, "fit", started)
     for name in builders:
         monkeypatch.setattr(scenarios, name, started)
-    scenario = dataclasses.replace(getattr(scenarios, scenario_class)(), **change)
+    scenario = getattr(scenarios, scenario_class)()
+    for dotted, value in changes.items():
+        scenario = _replaced(scenario, dotted, value)
+    run = getattr(scenarios, runner)
+    options = {}
+    if "out_dir" in inspect.signature(run).parameters:
+        options["out_dir"] = tmp_path / "out"
+    monkeypatch.chdir(tmp_path)
     start = time.perf_counter()
     with pytest.raises(ValueError) as refused:
-        getattr(scenarios, runner)(scenario)
+        run(scenario, **options)
+    # Refused before any work: well under the second the CLI catalogue allows
+    # (a fit alone takes longer).
     assert time.perf_counter() - start < 1.0
+    message = str(refused.value)
+    assert "\n" not in message
     for needle in needles:
-        assert needle in str(refused.value)
+        assert needle in message
+    assert list(tmp_path.iterdir()) == []
