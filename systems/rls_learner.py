@@ -96,8 +96,8 @@ class RlsParams:
             update that takes the policy's rest position at the current
             phase farther than this from the original policy's is refused.  None
             or inf switches it off.  The default, 0.25 m, is about eight
-            times the largest refinement of the scenarios (~30 mm), see
-            docs/bad_inputs.md.
+            times the largest change a shipped session makes (33 mm),
+            see docs/bad_inputs.md.
     """
 
     K_l: tuple = (0.0,) * 6
@@ -254,7 +254,7 @@ class RlsCore:
         self._psi_rate = slice(self._psi.stop, self._psi.stop + 6)
         self.size = self._psi_rate.stop
         # The original policy, the centre of the envelope guard: per CDMP
-        # (keyed by its offset in the weights vector) W_p and g_p.
+        # (keyed by its offset in the weights vector) its W and g_p.
         self._envelope = (
             math.inf if params.envelope_m is None else float(params.envelope_m)
         )
