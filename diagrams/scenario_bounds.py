@@ -54,7 +54,8 @@ BOUNDS = (
         5e3,
         "N per unit progress",
         "the hand's push is push_gain times its lead: 5000 gives 500 N at the "
-        "default maximum lead of 0.1, beyond what a person pushes",
+        "default maximum lead of 0.1, far beyond a guiding push (the default "
+        "200 gives 20 N)",
     ),
     Bound(
         r"arm_gains\.(translational|rotational)",
