@@ -230,3 +230,39 @@ def test_both_backends_draw_the_envelope_alike(before, after, leaves):
     # Off, nothing is refused.
     assert leaves_envelope(*args, np.inf) is False
     assert bool(stack_kernel.leaves_envelope(*args, np.inf)) is False
+
+
+@pytest.mark.slow
+def test_a_default_session_never_meets_the_envelope(monkeypatch):
+    """Variant a's learner at its defaults, through two turns (covariance
+    resets and refits), with the guard watched in the Python backend: no
+    update is refused, and the largest rest-position change stays well
+    inside the envelope (the shipped sessions reach 33-36 mm,
+    docs/experiments/envelope_guard.md; half the envelope leaves room)."""
+    from kinrefine.diagrams.point_refinement import PointScenario, run_point_refinement
+    from kinrefine.systems import rls_learner
+
+    seen = {"updates": 0, "refused": 0, "max_sq": 0.0}
+    guard = rls_learner.leaves_envelope
+
+    def watched(x, W, W_before, W_origin, g_p, g_p_origin, alpha_beta, envelope_m):
+        seen["updates"] += 1
+        distance_sq = envelope_distance_sq(x, W, W_origin, g_p, g_p_origin, alpha_beta)
+        seen["max_sq"] = max(seen["max_sq"], distance_sq)
+        refused = guard(
+            x, W, W_before, W_origin, g_p, g_p_origin, alpha_beta, envelope_m
+        )
+        seen["refused"] += refused
+        return refused
+
+    monkeypatch.setattr(rls_learner, "leaves_envelope", watched)
+    scenario = PointScenario(
+        variant="a",
+        passes=[[(0.6, 0.2), (0.3, 0.2), (0.5, 0.2)]],
+        velocity_profile=[],
+    )
+    result = run_point_refinement(scenario, max_time=20.0, backend="python")
+    assert result.metrics["passes"][1]["direction_changes"] >= 2
+    assert seen["updates"] > 1000
+    assert seen["refused"] == 0
+    assert np.sqrt(seen["max_sq"]) < 0.5 * DEFAULT_ENVELOPE_M
