@@ -2,10 +2,10 @@
 
 Issue 16 measured K_l = 1e6 sending the desired pose 104 m away.  With the
 guard (RlsParams.envelope_m, default 0.25 m) every update that takes the
-policy's position at the current phase farther than that from the original
-policy's is refused, the last good weights are kept and the fault flag is
-raised, in the stack's two backends (at the same ticks) and in the modular
-RlsLearner.
+policy's rest position at the current phase farther than that from the
+original policy's (and farther than it was) is refused, the last good
+weights are kept and the fault flag is raised, in the stack's two backends
+(at the same ticks) and in the modular RlsLearner.
 """
 
 import numpy as np
@@ -14,7 +14,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from kinrefine.systems import refinement_stack, stack_kernel
+from kinrefine.systems import refinement_stack
 from kinrefine.systems.cdmp_system import BidirectionalCdmp
 from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import (
@@ -29,6 +29,8 @@ from kinrefine.systems.rls_learner import (
 DT = 1e-3
 ABSURD_GAIN = (1e6,) * 6
 BACKENDS = ["python", "numba"] if refinement_stack.stack_kernel else ["python"]
+# The compiled twin of the guard, where numba is installed.
+TWINS = [f for f in (refinement_stack.stack_kernel,) if f is not None]
 
 
 def _distance_to_path(dmp, p):
@@ -226,10 +228,11 @@ def test_both_backends_draw_the_envelope_alike(before, after, leaves):
 
     args = (x, moved(after), moved(before), W_origin, goal, goal.copy(), alpha_beta)
     assert leaves_envelope(*args, DEFAULT_ENVELOPE_M) is leaves
-    assert bool(stack_kernel.leaves_envelope(*args, DEFAULT_ENVELOPE_M)) is leaves
     # Off, nothing is refused.
     assert leaves_envelope(*args, np.inf) is False
-    assert bool(stack_kernel.leaves_envelope(*args, np.inf)) is False
+    for kernel in TWINS:
+        assert bool(kernel.leaves_envelope(*args, DEFAULT_ENVELOPE_M)) is leaves
+        assert bool(kernel.leaves_envelope(*args, np.inf)) is False
 
 
 @pytest.mark.slow
