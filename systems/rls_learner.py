@@ -95,9 +95,9 @@ class RlsParams:
         envelope_m: the envelope guard [m] (:func:`leaves_envelope`): an
             update that takes the policy's rest position at the current
             phase farther than this from the original policy's is refused.  None
-            or inf switches it off.  The default, 0.25 m, is about seven
-            times the largest change a shipped session was measured to
-            make (36 mm), see docs/bad_inputs.md.
+            or inf switches it off.  The default, 0.25 m, is 1.8 times the
+            largest change a shipped session was measured to make (136
+            mm, panda-pih), see docs/bad_inputs.md.
     """
 
     K_l: tuple = (0.0,) * 6

@@ -240,7 +240,7 @@ def test_a_default_session_never_meets_the_envelope(monkeypatch):
     """Variant a's learner at its defaults, through two turns (covariance
     resets and refits), with the guard watched in the Python backend: no
     update is refused, and the largest rest-position change stays well
-    inside the envelope (the shipped sessions reach 33-36 mm,
+    inside the envelope (the shipped point sessions reach 33-36 mm,
     docs/experiments/envelope_guard.md; half the envelope leaves room)."""
     from kinrefine.diagrams.point_refinement import PointScenario, run_point_refinement
     from kinrefine.systems import rls_learner
