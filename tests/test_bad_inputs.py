@@ -635,6 +635,44 @@ SCENARIO_CASES = [
         ["ur10-assembly.contact_stiffness must be in [0, 1e+06]"],
     ),
     ("part-mass-zero", "dual-lwr-poles:\n  part_mass_kg: 0.0\n", ["part_mass_kg"]),
+    # The gains that had a lower bound only.  kappa bounds K_l (displacement
+    # variants: alpha_z beta_z kappa); the hand's stiffness, which divides
+    # the K_l of d', bounds it for the wrench variants.
+    (
+        "free-space-learning-fraction-1.5",
+        "ur10-assembly:\n  free_space_learning_fraction: 1.5\n",
+        ["ur10-assembly.free_space_learning_fraction must be in [0, 1]", "got 1.5"],
+    ),
+    (
+        "operator-stiffness-1",
+        "point:\n  variant: b\n  operator:\n    translational_stiffness: 1.0\n",
+        [
+            "point.operator.translational_stiffness must be in [10, 1e+06] N/m",
+            "got 1.0",
+        ],
+    ),
+    (
+        "operator-rotational-stiffness-0",
+        "ur10-assembly:\n  operator:\n    rotational_stiffness: 0.0\n",
+        [
+            "ur10-assembly.operator.rotational_stiffness must be in [0.1, 1e+06]",
+            "N m/rad, got 0.0",
+        ],
+    ),
+    (
+        "push-gain-1e9",
+        "point:\n  operator:\n    push_gain: 1.0e+9\n",
+        ["point.operator.push_gain must be in [0, 5000]", "got 1000000000.0"],
+    ),
+    (
+        "arm-gains-1e9",
+        "dual-lwr-poles:\n  station:\n    arm_gains:\n"
+        "      translational: [1.0e+9, 500.0, 500.0]\n",
+        [
+            "dual-lwr-poles.station.arm_gains.translational[0] must be in [0, 1e+06]",
+            "got 1000000000.0",
+        ],
+    ),
     ("unknown-key", "point:\n  gama: 1.0\n", ["unknown key point.gama", "gamma"]),
     ("two-kinds", "point: {}\npanda-pih: {}\n", ["one top-level key"]),
     ("wrong-type", "point:\n  gamma: fast\n", ["point.gamma: expected a number"]),
@@ -1028,3 +1066,159 @@ def test_both_backends_guard_the_learner_alike(W_entry, P_diagonal, healthy):
     P[4, 4] = P_diagonal
     assert learner_healthy(W, P) is healthy
     assert stack_kernel.learner_healthy(W, P) is healthy
+
+
+def test_the_hands_bound_is_the_operators_only():
+    """``translational_stiffness`` names the hand's spring under ``operator``
+    and the tool's impedance at the top of a point scenario: the hand's
+    lower bound (it divides K_l of d') is matched on ``operator.``, and an
+    impedance of 1 N/m stays allowed."""
+    import dataclasses
+
+    from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
+
+    scenario = point_refinement.PointScenario(
+        variant="b", translational_stiffness=[1.0, 1.0, 1.0]
+    )
+    check_scenario_bounds(scenario, "point")
+    limp = dataclasses.replace(
+        scenario,
+        operator=dataclasses.replace(scenario.operator, translational_stiffness=1.0),
+    )
+    with pytest.raises(ValueError, match=r"point\.operator\.translational_stiffness"):
+        check_scenario_bounds(limp, "point")
+
+
+# ------------------------------------------------- the Python API's bounds
+def _replaced(scenario, dotted: str, value):
+    """``scenario`` with the field at the dotted path ``dotted`` replaced."""
+    import dataclasses
+
+    name, _, rest = dotted.partition(".")
+    if rest:
+        value = _replaced(getattr(scenario, name), rest, value)
+    return dataclasses.replace(scenario, **{name: value})
+
+
+API_CASES = [
+    (
+        "point",
+        "point_refinement",
+        "run_point_refinement",
+        "PointScenario",
+        {"tool_mass_kg": 1e-12},
+        ["make_point_diagram"],
+        ["point.tool_mass_kg must be in [0.001, 1000] kg", "1e-12"],
+    ),
+    (
+        # The hand's stiffness divides K_l of d' (variant b): 1e-3 N/m would
+        # make it 5.8e5 kappa.
+        "point-b-limp-hand",
+        "point_refinement",
+        "run_point_refinement",
+        "PointScenario",
+        {"variant": "b", "operator.translational_stiffness": 1e-3},
+        ["make_point_diagram"],
+        ["point.operator.translational_stiffness must be in [10, 1e+06] N/m", "0.001"],
+    ),
+    (
+        "panda-pih",
+        "panda_refinement",
+        "run_panda_pih",
+        "PandaPihScenario",
+        {"gamma": 1e308},
+        ["make_panda_station"],
+        ["panda-pih.gamma must be in [0, 1000]", "1e+308"],
+    ),
+    (
+        "panda-grinding",
+        "panda_grinding",
+        "run_panda_grinding",
+        "PandaGrindingScenario",
+        {"operator.push_gain": 1e9},
+        ["fit_policy"],
+        ["panda-grinding.operator.push_gain must be in [0, 5000]", "1000000000.0"],
+    ),
+    (
+        "ur10-assembly",
+        "ur10_assembly",
+        "run_ur10_assembly",
+        "Ur10AssemblyScenario",
+        {"part_mass_kg": 1e-12},
+        ["fit_policy", "make_ur10_station"],
+        ["ur10-assembly.part_mass_kg must be in [0.001, 1000] kg", "1e-12"],
+    ),
+    (
+        "ur10-assembly-limp-wrist-hand",
+        "ur10_assembly",
+        "run_ur10_assembly",
+        "Ur10AssemblyScenario",
+        {"operator.rotational_stiffness": 0.0},
+        ["fit_policy", "make_ur10_station"],
+        ["ur10-assembly.operator.rotational_stiffness must be in [0.1, 1e+06]"],
+    ),
+    (
+        "dual-lwr-poles",
+        "dual_lwr",
+        "run_dual_lwr_poles",
+        "DualLwrPolesScenario",
+        {"gamma": 1e308},
+        ["make_poles_station"],
+        ["dual-lwr-poles.gamma must be in [0, 1000]", "1e+308"],
+    ),
+    (
+        "dual-lwr-poles-arm-gains",
+        "dual_lwr",
+        "run_dual_lwr_poles",
+        "DualLwrPolesScenario",
+        {"station.arm_gains.translational": (1e9, 500.0, 500.0)},
+        ["make_poles_station"],
+        ["dual-lwr-poles.station.arm_gains.translational[0] must be in [0, 1e+06]"],
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("module", "runner", "scenario_class", "changes", "builders", "needles"),
+    [case[1:] for case in API_CASES],
+    ids=[case[0] for case in API_CASES],
+)
+def test_python_api_runner_checks_the_bounds_first(
+    module, runner, scenario_class, changes, builders, needles, monkeypatch, tmp_path
+):
+    """A scenario dataclass built in Python passes its own sign checks but
+    not the scenario files' bounds: the runner refuses it, with the message
+    the file and the command line give (one line), before it fits or builds
+    anything (the functions that would are replaced by ones that fail the
+    test) and without writing a file (the dual-LWR runner's ``out_dir``
+    included)."""
+    import importlib
+    import inspect
+
+    scenarios = importlib.import_module(f"kinrefine.diagrams.{module}")
+
+    def started(*args, **kwargs):
+        raise AssertionError("the runner built something before the bounds check")
+
+    monkeypatch.setattr(CartesianDmp, "fit", started)
+    for name in builders:
+        monkeypatch.setattr(scenarios, name, started)
+    scenario = getattr(scenarios, scenario_class)()
+    for dotted, value in changes.items():
+        scenario = _replaced(scenario, dotted, value)
+    run = getattr(scenarios, runner)
+    options = {}
+    if "out_dir" in inspect.signature(run).parameters:
+        options["out_dir"] = tmp_path / "out"
+    monkeypatch.chdir(tmp_path)
+    start = time.perf_counter()
+    with pytest.raises(ValueError) as refused:
+        run(scenario, **options)
+    # Refused before any work: well under the second the CLI catalogue allows
+    # (a fit alone takes longer).
+    assert time.perf_counter() - start < 1.0
+    message = str(refused.value)
+    assert "\n" not in message
+    for needle in needles:
+        assert needle in message
+    assert list(tmp_path.iterdir()) == []
