@@ -73,7 +73,7 @@ def wrench_gain(
     return gain
 
 
-DEFAULT_ENVELOPE_M = 0.25
+DEFAULT_ENVELOPE_M = 0.5
 """The envelope guard's default distance [m] (:attr:`RlsParams.envelope_m`)."""
 
 
@@ -95,7 +95,7 @@ class RlsParams:
         envelope_m: the envelope guard [m] (:func:`leaves_envelope`): an
             update that takes the policy's rest position at the current
             phase farther than this from the original policy's is refused.  None
-            or inf switches it off.  The default, 0.25 m, is 1.8 times the
+            or inf switches it off.  The default, 0.5 m, is 3.7 times the
             largest change a shipped session was measured to make (136
             mm, panda-pih), see docs/bad_inputs.md.
     """

@@ -1,7 +1,7 @@
 """The envelope guard: an absurd learning gain cannot take the policy away.
 
 Issue 16 measured K_l = 1e6 sending the desired pose 104 m away.  With the
-guard (RlsParams.envelope_m, default 0.25 m) every update that takes the
+guard (RlsParams.envelope_m, default 0.5 m) every update that takes the
 policy's rest position at the current phase farther than that from the
 original policy's (and farther than it was) is refused, the last good
 weights are kept and the fault flag is raised, in the stack's two backends
@@ -158,7 +158,7 @@ def test_envelope_validation():
 
 
 def test_one_absurd_update_is_refused(dmp):
-    """One update at K_l = 1e6 with d = 20 mm and the kernel regressor (the
+    """One update at K_l = 1e6 with d = 50 mm and the kernel regressor (the
     filtered one starts from phi = 0) moves the rest position at s = 0.5 by
     |x|^2 / (1 + |x|^2) d K_l / (alpha_z beta_z) (eqs 25-26 from P = I, the
     defaults gamma = 1, lambda = 1): far beyond the envelope.  The guard
@@ -167,9 +167,9 @@ def test_one_absurd_update_is_refused(dmp):
     x = dmp.kernels.forcing_vector(0.5)
     alpha_beta = dmp.gains.alpha_z * dmp.gains.beta_z
     x_sq = float(x @ x)
-    expected_shift = x_sq / (1.0 + x_sq) * 0.02 * 1e6 / alpha_beta
+    expected_shift = x_sq / (1.0 + x_sq) * 0.05 * 1e6 / alpha_beta
     assert expected_shift > 10 * DEFAULT_ENVELOPE_M
-    d = np.array((0.0, 0.02, 0.0, 0.0, 0.0, 0.0))
+    d = np.array((0.0, 0.05, 0.0, 0.0, 0.0, 0.0))
     outcomes = {}
     for envelope_m in (DEFAULT_ENVELOPE_M, None):
         params = RlsParams(K_l=ABSURD_GAIN, regressor="kernel", envelope_m=envelope_m)
@@ -198,7 +198,10 @@ def test_one_absurd_update_is_refused(dmp):
 
 # leaves_envelope(x, W, W_before, ...): W and W_before are W_origin with the
 # rest position at x moved by ``after`` and ``before`` [m] along y, against
-# the default 0.25 m.
+# an envelope of RULE_ENVELOPE_M (the rule, not the default, is under test).
+RULE_ENVELOPE_M = 0.25
+
+
 @pytest.mark.parametrize(
     ("before", "after", "leaves"),
     [
@@ -227,11 +230,11 @@ def test_both_backends_draw_the_envelope_alike(before, after, leaves):
         return W
 
     args = (x, moved(after), moved(before), W_origin, goal, goal.copy(), alpha_beta)
-    assert leaves_envelope(*args, DEFAULT_ENVELOPE_M) is leaves
+    assert leaves_envelope(*args, RULE_ENVELOPE_M) is leaves
     # Off, nothing is refused.
     assert leaves_envelope(*args, np.inf) is False
     for kernel in TWINS:
-        assert bool(kernel.leaves_envelope(*args, DEFAULT_ENVELOPE_M)) is leaves
+        assert bool(kernel.leaves_envelope(*args, RULE_ENVELOPE_M)) is leaves
         assert bool(kernel.leaves_envelope(*args, np.inf)) is False
 
 
