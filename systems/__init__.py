@@ -8,16 +8,28 @@
 * :mod:`~kinrefine.systems.policy_file`: policies on disk.
 """
 
-from kinrefine.systems.cdmp import CartesianDmp, CdmpRollout, DmpGains
-from kinrefine.systems.cdmp_system import BidirectionalCdmp
-from kinrefine.systems.policy_file import PolicyFileError, load_policy, save_policy
+import importlib
 
-__all__ = [
-    "BidirectionalCdmp",
-    "CartesianDmp",
-    "CdmpRollout",
-    "DmpGains",
-    "PolicyFileError",
-    "load_policy",
-    "save_policy",
-]
+# Where each name of __all__ lives.  Imported on first use (PEP 562), so that
+# ``import kinrefine.systems.output_folder`` (every command's first check)
+# does not load scipy and pydrake first: from the shell, a refused --out
+# then comes before those imports, not after them.
+_HOMES = {
+    "BidirectionalCdmp": "kinrefine.systems.cdmp_system",
+    "CartesianDmp": "kinrefine.systems.cdmp",
+    "CdmpRollout": "kinrefine.systems.cdmp",
+    "DmpGains": "kinrefine.systems.cdmp",
+    "PolicyFileError": "kinrefine.systems.policy_file",
+    "load_policy": "kinrefine.systems.policy_file",
+    "save_policy": "kinrefine.systems.policy_file",
+}
+
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name):
+    if name not in _HOMES:
+        raise AttributeError(f"module 'kinrefine.systems' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_HOMES[name]), name)
+    globals()[name] = value
+    return value
