@@ -1,0 +1,256 @@
+"""The empirical boundary of the learning loop in the full nonlinear stack.
+
+The point diagram of variant (b) (:mod:`kinrefine.diagrams.point_refinement`:
+a free tool on a stiff Cartesian impedance, the fused
+:class:`~kinrefine.systems.refinement_stack.RefinementStack`, d' of eq (22),
+nu of eq (18)) has one environment: the operator's hand, a spring of
+``OperatorParams.translational_stiffness`` that pulls the tool across the
+path toward the intended path.  Its stiffness is the k_env of the learning
+loop (eq 25 through the sensed normal force); :func:`run_contact_segment`
+sets it and K_l directly (the scenario's K_l is kappa alpha_z beta_z / k_env,
+kappa <= 1, which cannot reach past the boundary).
+
+One run is one short pass (:data:`CONTACT_LEG`: progress 0 -> 0.6, the
+middle of the path where the target is 20 mm off, with the noisy hand) with
+the position gain K_l on the three force axes; the rotational gain is the
+scenario's.  :func:`diverged` is the criterion; :func:`empirical_boundary`
+bisects K_l in log space; :func:`empirical_boundaries` runs one bisection
+per k_env in a process pool.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+
+from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
+from kinrefine.analysis.learning_loop import (
+    RhoTrajectory,
+    force_limit,
+    leg_nu,
+    rho_trajectory,
+)
+from kinrefine.analysis.stability import bisect_stable_gain
+from kinrefine.diagrams.point_refinement import (
+    PointScenario,
+    bump,
+    make_point_diagram,
+)
+from kinrefine.models.demonstrations import peg_in_hole_approach
+from kinrefine.models.validation import positive_finite
+from kinrefine.systems.cdmp import CartesianDmp
+from kinrefine.systems.human_operator import OperatorParams
+from kinrefine.systems.rls_learner import RlsParams
+
+CONTACT_LEG = (0.6, 0.15)
+"""The pass of a run: to progress 0.6 at 0.15 progress/s (4 s): the hand
+pulls the tool across the path all the way, the target's offset rising to
+its 20 mm middle."""
+
+RUN_SECONDS = 4.5
+"""Simulated time of a run [s]: the leg plus the operator's start."""
+
+
+def point_scenario(k_env: float) -> PointScenario:
+    """Variant (b) with the hand of stiffness ``k_env`` [N/m] and one leg."""
+    k_env = positive_finite("k_env", k_env)
+    operator = replace(
+        OperatorParams(tolerance=0.003, patience=4.0), translational_stiffness=k_env
+    )
+    return PointScenario(
+        variant="b",
+        passes=[[list(CONTACT_LEG)]],
+        velocity_profile=[],
+        end_dwell_s=0.0,
+        operator=operator,
+    )
+
+
+def point_loop_params(k_env: float) -> AdmittanceLoopParams:
+    """The reduced normal loop of the point diagram with hand ``k_env``:
+    the variant's normal stiffness and the tool's mass (critically damped,
+    as FreeBodyImpedance), the hand's damping as c_env, the policy's tau,
+    nu of :data:`CONTACT_LEG`, one tick of sensor delay."""
+    scenario = point_scenario(k_env)
+    k_robot = scenario.impedance_gains().translational[1]
+    tau = _policy(scenario.num_kernels).tau
+    return AdmittanceLoopParams(
+        k_env=float(k_env),
+        c_env=scenario.operator.translational_damping,
+        k_robot=k_robot,
+        omega_n=math.sqrt(k_robot / scenario.tool_mass_kg),
+        tau=tau,
+        nu=CONTACT_LEG[1] * tau,
+        sensor_delay_steps=1,
+    )
+
+
+def point_model(k_env: float) -> tuple[AdmittanceLoopParams, RhoTrajectory, np.ndarray]:
+    """The model of one run: (loop parameters, the rho trajectory of the
+    pass, the hand's target offset along the normal per tick [m]).
+
+    The pass: nu of the leg (:func:`~kinrefine.analysis.learning_loop.leg_nu`,
+    reached over 0.5 s), the scenario's learner (filtered regressor,
+    gamma 1, lambda 1, N = 30); the offset: the target's middle offset,
+    offset_middle_m bump(progress), at the phase's progress.
+    """
+    params = point_loop_params(k_env)
+    scenario = point_scenario(k_env)
+    dmp = _policy(scenario.num_kernels)
+    rls = RlsParams(
+        forgetting=scenario.forgetting,
+        gamma=scenario.learner_setting("gamma"),
+        regressor=scenario.learner_setting("regressor"),
+    )
+    nu = leg_nu([CONTACT_LEG[1]], [RUN_SECONDS], dmp.tau)
+    trajectory = rho_trajectory(dmp, rls, nu)
+    progress = -np.log(trajectory.phase) / dmp.gains.alpha_s
+    return params, trajectory, scenario.offset_middle_m * bump(progress)
+
+
+@dataclass(frozen=True)
+class ContactRun:
+    """One run of :func:`run_contact_segment`.
+
+    Attributes:
+        k_env, K_l: the hand's stiffness [N/m] and the position gain [m/N ..].
+        peak_force: max |F| of the hand [N] (its push along the path
+            included: up to 20 N).
+        final_force: max of it over the last 0.5 s [N].
+        limit: the threshold of
+            :func:`~kinrefine.analysis.learning_loop.force_limit` [N].
+        fault_ticks: ticks on which the stack's guard refused an update.
+        stopped_at: simulated time at which the run was stopped, the force
+            past the limit [s], or None.
+        diverged: the verdict of :func:`diverged`.
+    """
+
+    k_env: float
+    K_l: float
+    peak_force: float
+    final_force: float
+    limit: float
+    fault_ticks: int
+    stopped_at: float | None
+    diverged: bool
+
+
+def diverged(peak_force: float, limit: float, fault_ticks: int) -> bool:
+    """The divergence criterion: the force passed the limit, or it was not
+    finite, or the learner's guard refused an update (weights or P no
+    longer finite: the loop had already run away)."""
+    return not (peak_force <= limit) or fault_ticks > 0
+
+
+_DMP = {}
+
+
+def _policy(num_kernels: int) -> CartesianDmp:
+    if num_kernels not in _DMP:
+        demo = peg_in_hole_approach()
+        _DMP[num_kernels] = CartesianDmp.fit(
+            demo.t, demo.p, demo.q, num_kernels=num_kernels
+        )
+    return _DMP[num_kernels]
+
+
+def run_contact_segment(
+    k_env: float, K_l: float, *, seconds: float = RUN_SECONDS
+) -> ContactRun:
+    """One short pass of the point diagram with hand stiffness ``k_env``
+    [N/m] and position gain ``K_l`` [m/(N s^2)] on the three force axes."""
+    K_l = positive_finite("K_l", K_l)
+    scenario = point_scenario(k_env)
+    dmp = _policy(scenario.num_kernels)
+    handles = make_point_diagram(dmp, scenario)
+    simulator = Simulator(handles.diagram)
+    root = simulator.get_mutable_context()
+    plant_context = handles.plant.GetMyMutableContextFromRoot(root)
+    x0 = dmp.initial_state()
+    handles.plant.SetFreeBodyPose(
+        plant_context,
+        handles.plant.GetBodyByName("tool"),
+        RigidTransform(Quaternion(x0[6:10] / np.linalg.norm(x0[6:10])), x0[0:3]),
+    )
+    learner_context = handles.learner.GetMyMutableContextFromRoot(root)
+    gain = handles.learner.GetGain(learner_context)
+    gain[:3] = K_l
+    handles.learner.SetGain(learner_context, gain)
+    limit = force_limit(point_loop_params(k_env), scenario.offset_middle_m)
+    fault_port = handles.learner.GetOutputPort("fault")
+    faults, stopped_at, now = 0, None, 0.0
+    # Advance in 50 ms chunks and stop early once the force is past the
+    # limit: a divergent run would otherwise integrate kN forces for seconds.
+    hand_log = handles.loggers["hand"]
+    while now < seconds - 1e-9:
+        now = min(seconds, now + 0.05)
+        simulator.AdvanceTo(now)
+        faults += int(fault_port.Eval(handles.learner.GetMyContextFromRoot(root))[0])
+        data = hand_log.FindLog(simulator.get_context()).data()
+        if not np.all(np.isfinite(data[3:6, -50:])):
+            stopped_at = now
+            break
+        if np.max(np.linalg.norm(data[3:6, -50:], axis=0)) > limit:
+            stopped_at = now
+            break
+    log = hand_log.FindLog(simulator.get_context())
+    t, force = log.sample_times(), log.data()[3:6]
+    magnitude = np.linalg.norm(force, axis=0)
+    peak = float(np.max(magnitude)) if np.all(np.isfinite(magnitude)) else math.inf
+    late = t >= t[-1] - 0.5
+    final = float(np.max(magnitude[late])) if np.any(late) else peak
+    return ContactRun(
+        k_env=float(k_env),
+        K_l=K_l,
+        peak_force=peak,
+        final_force=final,
+        limit=limit,
+        fault_ticks=faults,
+        stopped_at=stopped_at,
+        diverged=diverged(peak, limit, faults),
+    )
+
+
+def empirical_boundary(k_env: float, guess: float, *, rtol: float = 0.25) -> dict:
+    """The smallest K_l at which :func:`run_contact_segment` diverges, by
+    bisection in log K_l from ``guess`` (the bracket: the last stable and
+    the first divergent gain, within a factor 1 + rtol).  Returns
+    {"k_env", "stable", "divergent" [m/N], "boundary" (their geometric
+    mean), "runs": [[K_l, diverged, peak_force], ...]}."""
+    runs = []
+
+    def is_stable(K):
+        run = run_contact_segment(k_env, K)
+        runs.append([run.K_l, run.diverged, run.peak_force])
+        return not run.diverged
+
+    stable = bisect_stable_gain(is_stable, guess, rtol)
+    divergent = min(K for K, bad, _ in runs if bad and K > stable)
+    return {
+        "k_env": float(k_env),
+        "stable": stable,
+        "divergent": divergent,
+        "boundary": math.sqrt(stable * divergent),
+        "runs": runs,
+    }
+
+
+def _boundary_task(arguments):
+    k_env, guess, rtol = arguments
+    return empirical_boundary(k_env, guess, rtol=rtol)
+
+
+def empirical_boundaries(guesses: dict, *, rtol: float = 0.25, workers: int = 2):
+    """:func:`empirical_boundary` for each k_env of ``guesses`` {k_env: K_l
+    guess}, one process per stiffness (each run builds its own diagram)."""
+    tasks = [(float(k), float(g), rtol) for k, g in guesses.items()]
+    if workers <= 1 or len(tasks) == 1:
+        return [_boundary_task(task) for task in tasks]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(_boundary_task, tasks))

@@ -1,0 +1,347 @@
+r"""The learning loop with the learner that runs: rho(t) along a pass.
+
+The frozen bound of :mod:`kinrefine.analysis.stability` holds the RLS gain
+at its value right after a reset.  Here the gain comes from the actual P of
+eq (26) along a pass: the phase moves (eq 5, tau s' = -nu alpha_s s) at the
+nu(t) of the pass, the CDMP moves across kernels, P is reset to gamma I at
+each sign change of nu and shrinks (or, with lambda < 1, is forgotten)
+along the excited kernels.  The learner is
+:class:`~kinrefine.systems.rls_learner.RlsCore` itself (eq 26 by
+``rls_step``, the filtered regressor, the resets, the trace cap): P does not
+depend on d or W, so the trajectory is exact for any run with the same
+phase and direction.
+
+The loop gain.  One update changes the forcing at the next tick by
+x^T Delta W = rho_loop K_l d, with
+
+    rho_loop = x^T P phi / (lambda + phi^T P phi)    (eqs 25-26)
+
+x the kernel vector (the forcing eq 10 applies), phi the regressor the
+learner updates with (phi = x for ``regressor="kernel"``, then rho_loop is
+:func:`~kinrefine.analysis.admittance_loop.rls_gain`); the gain vector
+P phi / (lambda + phi^T P phi) is read off ``rls_step`` itself.  In the sampled
+normal loop A = A_0 + K_l rho E_1 (:func:`kinrefine.analysis.stability.
+discrete_model_parts`), so the critical gain scales exactly with 1 / rho:
+K_l*(rho) = K_l*(1) / rho.
+
+The prediction (:func:`predicted_boundary`), a frozen-time bound at the P
+the pass reaches: at each tick k the loop frozen at (nu_k, rho_k) is stable
+iff K_l < K_l*(1; nu_k) / rho_k; the predicted boundary is the smallest of
+these over the contact segment, after the first ``settle`` seconds.  What
+it proves: the frozen-time loop is stable at every tick of the segment.
+What it assumes: that frozen-time stability at every tick implies
+stability of the time-varying loop; true when rho and nu vary slowly
+against the loop's dominant mode (rho changes by a few per cent per 10 ms
+here, the dominant mode's period near the boundary is ~10-20 ms), not a
+theorem.  The ``settle`` window leaves out the transient after a reset,
+where the filtered regressor is still rising from 0 (rho is small there
+anyway; with ``regressor="kernel"`` a reset gives the frozen bound's
+0.386 for a few ticks, then the bound is of that instant).  Unilateral
+contact: the loop exists only while the tool presses (F > 0); a stable
+frozen loop that separates is open there, so it can only remove ticks from
+the minimum: the bound over the contact segment holds for it too.
+
+Findings and the table: ``docs/experiments/stability_learning.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
+from kinrefine.analysis.stability import (
+    bisect_stable_gain,
+    cdmp_blocks,
+    critical_gain,
+    zoh,
+)
+from kinrefine.models.validation import as_array, positive_finite
+from kinrefine.systems.cdmp import CartesianDmp
+from kinrefine.systems.rls_learner import RlsCore, RlsParams
+
+_PROBE = np.ones(6)
+"""d and K_l of the probe updates: any non-zero values (P ignores them)."""
+
+
+@dataclass(frozen=True)
+class RhoTrajectory:
+    """rho along a pass (:func:`rho_trajectory`).
+
+    Attributes:
+        t: tick times (K,) [s].
+        nu: the scaling of each tick (K,).
+        phase: s of the running CDMP (K,).
+        rho: rho_loop of each tick's update (K,) (0 where no update ran).
+        resets: tick indices of the resets of P.
+        kernel: x(s) of each tick (K, N), eq (10).
+        gain: P phi / (lambda + phi^T P phi) of each tick's update (K, N),
+            eq (25)'s gain (0 where no update ran).
+    """
+
+    t: np.ndarray
+    nu: np.ndarray
+    phase: np.ndarray
+    rho: np.ndarray
+    resets: tuple
+    kernel: np.ndarray
+    gain: np.ndarray
+
+    def mean_rho(self, start: float = 0.0) -> float:
+        """The mean of rho over the ticks after ``start`` [s] that updated."""
+        window = (self.t >= start) & (self.rho > 0.0)
+        return float(self.rho[window].mean()) if np.any(window) else 0.0
+
+
+def _weights_column(core: RlsCore, state, direction: float) -> np.ndarray:
+    """The first column of the running CDMP's W (N,) in ``state``."""
+    offset = 0 if direction > 0.0 else 7 * core.n + 7
+    return state[offset : offset + 6 * core.n : 6].copy()
+
+
+def rho_trajectory(
+    dmp: CartesianDmp, params: RlsParams, nu, time_step: float = 1e-3
+) -> RhoTrajectory:
+    """rho_loop at each tick of a pass with scaling ``nu`` (K,) per tick.
+
+    The phase integrates eq (5) with each tick's nu (the stack's CDMP steps
+    the phase the same way; at a sign change the other CDMP starts at its
+    mirrored phase s_bar = exp(-alpha_s) / s).  The learner is
+    :class:`RlsCore` with probe updates (d = K_l = 1).
+    """
+    nu = as_array("nu", nu, (None,))
+    core = RlsCore(dmp, replace(params, K_l=(0.0,) * 6), time_step)
+    state = core.initial_state()
+    kernels = dmp.kernels
+    alpha_s, s_end = dmp.gains.alpha_s, dmp.gains.phase_at_end
+    phase, direction = 1.0, 1.0
+    rho = np.zeros(nu.size)
+    phases = np.empty(nu.size)
+    kernel = np.empty((nu.size, core.n))
+    gain = np.zeros((nu.size, core.n))
+    resets = []
+    for k, nu_k in enumerate(nu):
+        coming = direction if nu_k == 0.0 else math.copysign(1.0, nu_k)
+        reset = coming != direction
+        if reset:
+            phase = min(1.0, s_end / phase)
+            direction = coming
+            resets.append(k)
+        x = kernels.forcing_vector(phase)
+        before = _weights_column(core, state, direction)
+        core.update(
+            state, float(nu_k), direction, lambda x=x: x, lambda: _PROBE, _PROBE
+        )
+        if not reset:
+            # With d K_l = 1, eq (25) moves W by exactly its gain vector
+            # P phi / (lambda + phi^T P phi): rls_step stays the one source.
+            gain[k] = _weights_column(core, state, direction) - before
+            rho[k] = float(x @ gain[k])
+        phases[k] = phase
+        kernel[k] = x
+        phase = max(s_end, phase * math.exp(-alpha_s * abs(nu_k) * time_step / dmp.tau))
+    return RhoTrajectory(
+        t=np.arange(nu.size) * time_step,
+        nu=nu,
+        phase=phases,
+        rho=rho,
+        resets=tuple(resets),
+        kernel=kernel,
+        gain=gain,
+    )
+
+
+def leg_nu(
+    speeds, durations, tau: float, time_step: float = 1e-3, ramp: float = 0.5
+) -> np.ndarray:
+    """nu per tick of a pass plan: each leg at progress rate ``speed`` [1/s]
+    (nu = speed tau, signed), reached over ``ramp`` seconds from the
+    previous leg's (the hand and eq 18 do not turn instantly)."""
+    tau = positive_finite("tau", tau)
+    pieces, previous = [], 0.0
+    for speed, duration in zip(speeds, durations):
+        steps = round(positive_finite("durations", duration) / time_step)
+        target = float(speed) * tau
+        ramp_steps = min(steps, max(1, round(ramp / time_step)))
+        blend = np.minimum(np.arange(1, steps + 1) / ramp_steps, 1.0)
+        pieces.append(previous + (target - previous) * blend)
+        previous = target
+    return np.concatenate(pieces)
+
+
+def frozen_critical_gain(params: AdmittanceLoopParams) -> float:
+    """K_l*(1; nu) [m/N]: the frozen bound at rho = 1 (K_l* = this / rho)."""
+    return critical_gain(replace(params, rls_gain=1.0))
+
+
+def predicted_boundary(
+    params: AdmittanceLoopParams,
+    trajectory: RhoTrajectory,
+    *,
+    settle: float = 0.5,
+    nu_bins: int = 12,
+) -> dict:
+    """The frozen-time bound at the P the pass reaches (module docstring).
+
+    Returns {"K_l": the predicted boundary [m/N], "t": the binding tick's
+    time [s], "rho": rho there, "nu": nu there, "mean_rho": the mean rho
+    after ``settle``}.  K_l*(1; nu) is evaluated on ``nu_bins`` values of
+    |nu| spanning the segment and interpolated in log-log (it is smooth in
+    nu, nearly proportional to it: closed form (b) of stability.py).
+    """
+    window = (trajectory.t >= settle) & (trajectory.rho > 0.0)
+    if not np.any(window):
+        raise ValueError("the trajectory has no update after the settle time")
+    speed = np.abs(trajectory.nu[window])
+    rho = trajectory.rho[window]
+    grid = (
+        np.geomspace(speed.min(), speed.max(), nu_bins) if np.ptp(speed) else speed[:1]
+    )
+    bound_1 = np.array(
+        [frozen_critical_gain(replace(params, nu=float(v))) for v in grid]
+    )
+    if grid.size > 1:
+        per_tick = np.exp(np.interp(np.log(speed), np.log(grid), np.log(bound_1)))
+    else:
+        per_tick = np.full(speed.size, bound_1[0])
+    bounds = per_tick / rho
+    i = int(np.argmin(bounds))
+    return {
+        "K_l": float(bounds[i]),
+        "t": float(trajectory.t[window][i]),
+        "rho": float(rho[i]),
+        "nu": float(trajectory.nu[window][i]),
+        "mean_rho": float(rho.mean()),
+    }
+
+
+# ------------------------------------------- the pass map (time-varying)
+@dataclass(frozen=True)
+class NormalLoopRun:
+    """A run of :func:`simulate_normal_loop`: time (K,) [s], the force of
+    the environment on the tool F (K,) [N] and the forcing f (K,)."""
+
+    t: np.ndarray
+    F: np.ndarray
+    f: np.ndarray
+
+
+def _arm_input_blocks(params: AdmittanceLoopParams, k_env: float):
+    """ZOH of the arm on [x, x'] with inputs [p, o]: o the environment's
+    rest position (the hand's target), F = -k_env (x - o) - c_env x'."""
+    m = params.mass
+    c = params.robot_damping + params.c_env
+    A = np.array([[0.0, 1.0], [-(params.k_robot + k_env) / m, -c / m]])
+    B = np.array([[0.0, 0.0], [params.k_robot / m, k_env / m]])
+    return zoh(A, B, params.time_step)
+
+
+def simulate_normal_loop(
+    params: AdmittanceLoopParams,
+    trajectory: RhoTrajectory,
+    K_l: float,
+    offset,
+    *,
+    unilateral: bool = False,
+) -> NormalLoopRun:
+    """The normal loop over a pass with the learner that runs.
+
+    Per tick k: the forcing the CDMP applies is f_k = x_k^T W (eq 10, the
+    weights of the normal axis, N), the CDMP (eqs 1-2 along the normal,
+    exact ZOH at the tick's nu) steps with it, the arm (exact ZOH, inputs
+    p and the environment's rest position ``offset`` (K,) [m]) follows, and
+    eq (25) moves W by gain_k K_l F_{k-d}, gain_k the trajectory's (the
+    actual P of eq 26).  Linear in (state, offset) for a bilateral contact:
+    the map of the pass.  ``unilateral``: the environment pushes only
+    (F = min(0, .), x > o in contact), the arm then free.
+    """
+    K_l = float(K_l)
+    offset = as_array("offset", offset, (trajectory.t.size,))
+    Phi_in, Gamma_in = _arm_input_blocks(params, params.k_env)
+    Phi_free, Gamma_free = _arm_input_blocks(params, 0.0)
+    cache = {}
+    delay = params.sensor_delay_steps
+    holds = [0.0] * delay
+    arm = np.zeros(2)
+    cdmp = np.zeros(2)
+    W = np.zeros(trajectory.gain.shape[1])
+    F_log = np.empty(offset.size)
+    f_log = np.empty(offset.size)
+    for k in range(offset.size):
+        speed = abs(float(trajectory.nu[k]))
+        if speed not in cache:
+            Phi_c, Gamma_c, _ = cdmp_blocks(replace(params, nu=speed))
+            cache[speed] = (Phi_c, Gamma_c)
+        Phi_c, Gamma_c = cache[speed]
+        f = float(trajectory.kernel[k] @ W)
+        F = -params.k_env * (arm[0] - offset[k]) - params.c_env * arm[1]
+        touching = not unilateral or F < 0.0
+        if not touching:
+            F = 0.0
+        F_log[k], f_log[k] = F, f
+        measured = holds[-1] if delay else F
+        holds = [F, *holds[:-1]] if delay else holds
+        Phi, Gamma = (Phi_in, Gamma_in) if touching else (Phi_free, Gamma_free)
+        arm = Phi @ arm + Gamma @ np.array([cdmp[0], offset[k]])
+        cdmp = Phi_c @ cdmp + Gamma_c * f
+        W = W + trajectory.gain[k] * (K_l * measured)
+        if not np.all(np.isfinite(W)):
+            F_log[k + 1 :] = np.inf
+            f_log[k + 1 :] = np.inf
+            break
+    return NormalLoopRun(t=trajectory.t, F=F_log, f=f_log)
+
+
+# ------------------------------------------------- criterion and boundary
+FORCE_LIMIT_FACTOR = 5.0
+"""A run diverges when the environment's force exceeds this many times the
+force of the whole offset held in the springs, k_eff x offset (a stable
+loop learns the offset away and stays below 1 x)."""
+
+FORCE_LIMIT_FLOOR = 100.0
+"""... and at least this [N]: in the point diagram the hand's own push (up
+to 20 N) and tremor must not count as divergence on a soft environment."""
+
+
+def force_limit(params: AdmittanceLoopParams, offset: float) -> float:
+    """The divergence threshold [N] of :data:`FORCE_LIMIT_FACTOR`."""
+    return max(
+        FORCE_LIMIT_FACTOR * params.effective_stiffness * abs(offset),
+        FORCE_LIMIT_FLOOR,
+    )
+
+
+def pass_diverges(
+    params: AdmittanceLoopParams,
+    trajectory: RhoTrajectory,
+    K_l: float,
+    offset,
+    *,
+    unilateral: bool = False,
+) -> bool:
+    """The criterion on the pass map: max |F| over the pass past the limit."""
+    run = simulate_normal_loop(params, trajectory, K_l, offset, unilateral=unilateral)
+    peak = float(np.max(np.abs(run.F)))
+    return not peak <= force_limit(params, float(np.max(np.abs(offset))))
+
+
+def pass_boundary(
+    params: AdmittanceLoopParams,
+    trajectory: RhoTrajectory,
+    offset,
+    *,
+    unilateral: bool = False,
+    rtol: float = 0.02,
+) -> float:
+    """The smallest K_l [m/N] at which the pass map diverges (bisection),
+    started at the frozen-time bound of :func:`predicted_boundary`."""
+    guess = predicted_boundary(params, trajectory)["K_l"]
+    return bisect_stable_gain(
+        lambda K: (
+            not pass_diverges(params, trajectory, K, offset, unilateral=unilateral)
+        ),
+        guess,
+        rtol,
+    )
