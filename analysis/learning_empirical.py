@@ -56,6 +56,16 @@ its 20 mm middle."""
 RUN_SECONDS = 4.5
 """Simulated time of a run [s]: the leg plus the operator's start."""
 
+FEEDFORWARD = True
+"""The point diagram's impedance feeds the CDMP's velocity and acceleration
+forward (FreeBodyImpedance): the pass map's ``feedforward``."""
+
+LEG_END_SLACK = 0.2
+"""The model's leg lasts to / speed plus this [s], then nu ramps to 0: the
+0.5 s ramp-up of :func:`~kinrefine.analysis.learning_loop.leg_nu` costs
+0.25 s of progress, and the logged stack reaches 0.59 at 4.4 s, nu falling
+to 0.17 there (nu 0.69-0.79 over 1-4 s against the model's 0.75)."""
+
 
 def point_scenario(k_env: float) -> PointScenario:
     """Variant (b) with the hand of stiffness ``k_env`` [N/m] and one leg."""
@@ -96,9 +106,10 @@ def point_model(k_env: float) -> tuple[AdmittanceLoopParams, RhoTrajectory, np.n
     pass, the hand's target offset along the normal per tick [m]).
 
     The pass: nu of the leg (:func:`~kinrefine.analysis.learning_loop.leg_nu`,
-    reached over 0.5 s), the scenario's learner (filtered regressor,
-    gamma 1, lambda 1, N = 30); the offset: the target's middle offset,
-    offset_middle_m bump(progress), at the phase's progress.
+    reached over 0.5 s, back to 0 at the leg's end), the scenario's learner
+    (filtered regressor, gamma 1, lambda 1, N = 30); the offset: the
+    target's middle offset, offset_middle_m bump(progress), at the phase's
+    progress.
     """
     params = point_loop_params(k_env)
     scenario = point_scenario(k_env)
@@ -108,7 +119,9 @@ def point_model(k_env: float) -> tuple[AdmittanceLoopParams, RhoTrajectory, np.n
         gamma=scenario.learner_setting("gamma"),
         regressor=scenario.learner_setting("regressor"),
     )
-    nu = leg_nu([CONTACT_LEG[1]], [RUN_SECONDS], dmp.tau)
+    to, speed = CONTACT_LEG
+    at_speed = to / speed + LEG_END_SLACK
+    nu = leg_nu([speed, 0.0], [at_speed, RUN_SECONDS - at_speed], dmp.tau)
     trajectory = rho_trajectory(dmp, rls, nu)
     progress = -np.log(trajectory.phase) / dmp.gains.alpha_s
     return params, trajectory, scenario.offset_middle_m * bump(progress)

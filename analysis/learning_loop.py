@@ -27,7 +27,8 @@ K_l*(rho) = K_l*(1) / rho.
 The prediction (:func:`predicted_boundary`), a frozen-time bound at the P
 the pass reaches: at each tick k the loop frozen at (nu_k, rho_k) is stable
 iff K_l < K_l*(1; nu_k) / rho_k; the predicted boundary is the smallest of
-these over the contact segment, after the first ``settle`` seconds.  What
+these over the contact segment at speed, after the first ``settle``
+seconds.  What
 it proves: the frozen-time loop is stable at every tick of the segment.
 What it assumes: that frozen-time stability at every tick implies
 stability of the time-varying loop; true when rho and nu vary slowly
@@ -181,17 +182,22 @@ def predicted_boundary(
     trajectory: RhoTrajectory,
     *,
     settle: float = 0.5,
+    at_speed: float = 0.5,
     nu_bins: int = 12,
 ) -> dict:
     """The frozen-time bound at the P the pass reaches (module docstring).
 
     Returns {"K_l": the predicted boundary [m/N], "t": the binding tick's
     time [s], "rho": rho there, "nu": nu there, "mean_rho": the mean rho
-    after ``settle``}.  K_l*(1; nu) is evaluated on ``nu_bins`` values of
+    after ``settle``}, over the ticks at speed, |nu| >= ``at_speed`` of
+    the pass's largest (as nu -> 0, K_l*(1; nu) -> 0 while the CDMP stops
+    and the loop with it: a frozen bound there says nothing a pass can
+    reach before it stops).  K_l*(1; nu) is evaluated on ``nu_bins`` values of
     |nu| spanning the segment and interpolated in log-log (it is smooth in
     nu, nearly proportional to it: closed form (b) of stability.py).
     """
-    window = (trajectory.t >= settle) & (trajectory.rho > 0.0)
+    moving = np.abs(trajectory.nu) >= at_speed * np.max(np.abs(trajectory.nu))
+    window = (trajectory.t >= settle) & (trajectory.rho > 0.0) & moving
     if not np.any(window):
         raise ValueError("the trajectory has no update after the settle time")
     speed = np.abs(trajectory.nu[window])
@@ -229,12 +235,20 @@ class NormalLoopRun:
 
 
 def _arm_input_blocks(params: AdmittanceLoopParams, k_env: float):
-    """ZOH of the arm on [x, x'] with inputs [p, o]: o the environment's
-    rest position (the hand's target), F = -k_env (x - o) - c_env x'."""
+    """ZOH of the arm on [x, x'] with inputs [p, p', p'', o] held over the
+    tick: o the environment's rest position (the hand's target), F =
+    -k_env (x - o) - c_env x'.  The impedance's force is k_r (p - x) + c_r
+    (p' - x') + m p'' (FreeBodyImpedance: damping and acceleration feed
+    forward); without feed-forward the B columns of p' and p'' are unused."""
     m = params.mass
     c = params.robot_damping + params.c_env
     A = np.array([[0.0, 1.0], [-(params.k_robot + k_env) / m, -c / m]])
-    B = np.array([[0.0, 0.0], [params.k_robot / m, k_env / m]])
+    B = np.array(
+        [
+            [0.0, 0.0, 0.0, 0.0],
+            [params.k_robot / m, params.robot_damping / m, 1.0, k_env / m],
+        ]
+    )
     return zoh(A, B, params.time_step)
 
 
@@ -245,6 +259,7 @@ def simulate_normal_loop(
     offset,
     *,
     unilateral: bool = False,
+    feedforward: bool = False,
 ) -> NormalLoopRun:
     """The normal loop over a pass with the learner that runs.
 
@@ -256,42 +271,70 @@ def simulate_normal_loop(
     actual P of eq 26).  Linear in (state, offset) for a bilateral contact:
     the map of the pass.  ``unilateral``: the environment pushes only
     (F = min(0, .), x > o in contact), the arm then free.
+    ``feedforward``: the impedance also feeds the CDMP's p' and p'' forward
+    (the point diagram's FreeBodyImpedance); without it the arm is the
+    position loop of analysis.stability (p alone).
     """
     K_l = float(K_l)
     offset = as_array("offset", offset, (trajectory.t.size,))
-    Phi_in, Gamma_in = _arm_input_blocks(params, params.k_env)
-    Phi_free, Gamma_free = _arm_input_blocks(params, 0.0)
+    # Plain floats per tick: numpy's per-call overhead on 2-vectors would
+    # dominate (a pass is 4500 ticks, a bisection some 25 passes).
+    blocks = [
+        (Phi.tolist(), Gamma.tolist())
+        for Phi, Gamma in (
+            _arm_input_blocks(params, params.k_env),
+            _arm_input_blocks(params, 0.0),
+        )
+    ]
     cache = {}
     delay = params.sensor_delay_steps
     holds = [0.0] * delay
-    arm = np.zeros(2)
-    cdmp = np.zeros(2)
+    x = v = p = z = 0.0
+    k_env, c_env = params.k_env, params.c_env
+    alpha_z = params.gains.alpha_z
+    alpha_beta = alpha_z * params.gains.beta_z
     W = np.zeros(trajectory.gain.shape[1])
-    F_log = np.empty(offset.size)
-    f_log = np.empty(offset.size)
+    forcing = np.full(offset.size, np.nan)
+    F_log = np.full(offset.size, np.inf)
+    kernel, gain, nu = trajectory.kernel, trajectory.gain, trajectory.nu
     for k in range(offset.size):
-        speed = abs(float(trajectory.nu[k]))
+        speed = abs(float(nu[k]))
         if speed not in cache:
             Phi_c, Gamma_c, _ = cdmp_blocks(replace(params, nu=speed))
-            cache[speed] = (Phi_c, Gamma_c)
-        Phi_c, Gamma_c = cache[speed]
-        f = float(trajectory.kernel[k] @ W)
-        F = -params.k_env * (arm[0] - offset[k]) - params.c_env * arm[1]
+            cache[speed] = (Phi_c.tolist(), Gamma_c.tolist())
+        (c00, c01), (c10, c11) = cache[speed][0]
+        g0, g1 = cache[speed][1]
+        f = float(kernel[k] @ W)
+        o = float(offset[k])
+        F = -k_env * (x - o) - c_env * v
         touching = not unilateral or F < 0.0
         if not touching:
             F = 0.0
-        F_log[k], f_log[k] = F, f
-        measured = holds[-1] if delay else F
-        holds = [F, *holds[:-1]] if delay else holds
-        Phi, Gamma = (Phi_in, Gamma_in) if touching else (Phi_free, Gamma_free)
-        arm = Phi @ arm + Gamma @ np.array([cdmp[0], offset[k]])
-        cdmp = Phi_c @ cdmp + Gamma_c * f
-        W = W + trajectory.gain[k] * (K_l * measured)
-        if not np.all(np.isfinite(W)):
-            F_log[k + 1 :] = np.inf
-            f_log[k + 1 :] = np.inf
+        F_log[k], forcing[k] = F, f
+        if delay:
+            measured = holds[-1]
+            holds = [F, *holds[:-1]]
+        else:
+            measured = F
+        ((a00, a01), (a10, a11)), (b0, b1) = blocks[not touching]
+        if feedforward:
+            # p' = w z and p'' = w^2 (-alpha_z beta_z p - alpha_z z + f): the
+            # CDMP's velocity and acceleration of this tick (eqs 1-2).
+            rate = speed / params.tau
+            p_rate = rate * z
+            p_accel = rate * rate * (-alpha_beta * p - alpha_z * z + f)
+            u = (p, p_rate, p_accel, o)
+        else:
+            u = (p, 0.0, 0.0, o)
+        x, v = (
+            a00 * x + a01 * v + sum(bi * ui for bi, ui in zip(b0, u)),
+            a10 * x + a11 * v + sum(bi * ui for bi, ui in zip(b1, u)),
+        )
+        p, z = c00 * p + c01 * z + g0 * f, c10 * p + c11 * z + g1 * f
+        W += gain[k] * (K_l * measured)
+        if not (math.isfinite(F) and math.isfinite(W[0] + W[-1])):
             break
-    return NormalLoopRun(t=trajectory.t, F=F_log, f=f_log)
+    return NormalLoopRun(t=trajectory.t, F=F_log, f=forcing)
 
 
 # ------------------------------------------------- criterion and boundary
@@ -320,11 +363,24 @@ def pass_diverges(
     offset,
     *,
     unilateral: bool = False,
+    feedforward: bool = False,
 ) -> bool:
     """The criterion on the pass map: max |F| over the pass past the limit."""
-    run = simulate_normal_loop(params, trajectory, K_l, offset, unilateral=unilateral)
+    run = simulate_normal_loop(
+        params,
+        trajectory,
+        K_l,
+        offset,
+        unilateral=unilateral,
+        feedforward=feedforward,
+    )
     peak = float(np.max(np.abs(run.F)))
     return not peak <= force_limit(params, float(np.max(np.abs(offset))))
+
+
+MAX_GAIN_FACTOR = 1e6
+""":func:`pass_boundary` reports inf when the pass map is still bounded at
+this many times the frozen-time bound (the bisection would not end)."""
 
 
 def pass_boundary(
@@ -333,15 +389,24 @@ def pass_boundary(
     offset,
     *,
     unilateral: bool = False,
-    rtol: float = 0.02,
+    feedforward: bool = False,
+    rtol: float = 0.05,
 ) -> float:
     """The smallest K_l [m/N] at which the pass map diverges (bisection),
-    started at the frozen-time bound of :func:`predicted_boundary`."""
+    started at the frozen-time bound of :func:`predicted_boundary`; inf
+    past :data:`MAX_GAIN_FACTOR` times that bound."""
     guess = predicted_boundary(params, trajectory)["K_l"]
-    return bisect_stable_gain(
-        lambda K: (
-            not pass_diverges(params, trajectory, K, offset, unilateral=unilateral)
-        ),
-        guess,
-        rtol,
-    )
+
+    def is_stable(K):
+        return not pass_diverges(
+            params,
+            trajectory,
+            K,
+            offset,
+            unilateral=unilateral,
+            feedforward=feedforward,
+        )
+
+    if is_stable(MAX_GAIN_FACTOR * guess):
+        return math.inf
+    return bisect_stable_gain(is_stable, guess, rtol)

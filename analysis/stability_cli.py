@@ -498,10 +498,13 @@ def add_stability_parser(subparsers):
     parser.add_argument("--quick", action="store_true", help="12 x 12 grids")
     parser.add_argument(
         "--loop",
-        choices=("learning", "phase"),
-        default="learning",
-        help="learning (default): the loops of --variant; phase: eq (18)'s "
-        "admittance loop against an environment ahead (--robot ur10|panda)",
+        choices=("frozen", "learning", "phase"),
+        default="frozen",
+        help="frozen (default): the loops of --variant with the learner "
+        "frozen after a reset; learning: eq (25)'s loop with the learner that "
+        "runs, predicted and found in the point diagram (variant b); phase: "
+        "eq (18)'s admittance loop against an environment ahead "
+        "(--robot ur10|panda)",
     )
     parser.add_argument(
         "--scheduler-demo",
@@ -569,8 +572,13 @@ def command_stability(args) -> int:
     if getattr(args, "scheduler_demo", False):
         return command_scheduler_demo(args)
     check_output_folder(args.out)
-    if getattr(args, "loop", "learning") == "phase":
+    loop = getattr(args, "loop", "frozen")
+    if loop == "phase":
         return command_phase_stability(args)
+    if loop == "learning":
+        from kinrefine.analysis.learning_cli import command_learning_stability
+
+        return command_learning_stability(args)
     try:
         report = compute_stability_report(args.variant, args.robot, args.quick)
     except ValueError as error:

@@ -15,9 +15,9 @@ def _parse(argv):
     return parser.parse_args(argv)
 
 
-def test_the_learning_loop_stays_the_default(tmp_path):
+def test_the_frozen_learner_analysis_stays_the_default(tmp_path):
     args = _parse(["stability", "--out", str(tmp_path)])
-    assert args.loop == "learning"
+    assert args.loop == "frozen"
     assert args.variant == "b"
 
 

@@ -1,0 +1,166 @@
+"""The learning loop with the learner that runs: rho(t), the pass map, and
+(slow) the prediction against the full point diagram."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from kinrefine.analysis import learning_empirical, learning_loop
+from kinrefine.analysis.admittance_loop import (
+    DEFAULT_RLS_GAIN,
+    AdmittanceLoopParams,
+    rls_gain,
+)
+from kinrefine.analysis.stability import critical_gain, discrete_model
+from kinrefine.systems.rls_learner import RlsParams
+
+
+@pytest.fixture(scope="module")
+def dmp():
+    return learning_empirical._policy(30)
+
+
+def test_rho_right_after_the_start_is_the_frozen_bounds_rho(dmp):
+    # With the kernel regressor the first update sees P = gamma I at s = 1:
+    # the frozen analysis' rho, read here off rls_step.  Round-off only.
+    trajectory = learning_loop.rho_trajectory(
+        dmp, RlsParams(regressor="kernel"), np.full(3, 0.75)
+    )
+    assert trajectory.rho[0] == pytest.approx(DEFAULT_RLS_GAIN, rel=1e-12)
+
+
+def test_rho_falls_like_one_over_the_updates_on_a_standing_phase(dmp):
+    # Eq (26) with lambda = 1 on a constant regressor x: x^T P_n x = q /
+    # (1 + n q), q = gamma |x|^2, so rho_n = q / (1 + (n + 1) q).  nu =
+    # 1e-6 moves the phase by 4e-7 over the run (x changes by < 1e-5
+    # relative): tolerance 1e-4.
+    trajectory = learning_loop.rho_trajectory(
+        dmp, RlsParams(regressor="kernel"), np.full(1000, 1e-6)
+    )
+    q = DEFAULT_RLS_GAIN / (1.0 - DEFAULT_RLS_GAIN)
+    for n in (1, 10, 999):
+        assert trajectory.rho[n] == pytest.approx(q / (1.0 + (n + 1) * q), rel=1e-4)
+
+
+def test_a_reset_restores_the_covariance(dmp):
+    # Forward, then reverse: the sign change resets P = gamma I (text after
+    # eq 26); the tick of the switch does not update, the next one sees
+    # gamma I at the reverse CDMP's phase.  Round-off only.
+    nu = np.concatenate((np.full(1000, 0.75), np.full(200, -0.75)))
+    trajectory = learning_loop.rho_trajectory(dmp, RlsParams(regressor="kernel"), nu)
+    assert trajectory.resets == (1000,)
+    assert trajectory.rho[1000] == 0.0
+    fresh = rls_gain(trajectory.kernel[1001], np.eye(30))
+    assert trajectory.rho[1001] == pytest.approx(fresh, rel=1e-12)
+
+
+def test_the_pass_is_far_below_the_frozen_rho(dmp):
+    # The point pass (filtered regressor, gamma 1): the mean rho over 0.5-
+    # 4.5 s is near the independent model's 0.012 (UR10 numbers) and at
+    # least 20 x below 0.386: the frozen bound's whole error is here.
+    _, trajectory, _ = learning_empirical.point_model(1e4)
+    mean = trajectory.mean_rho(0.5)
+    assert 0.008 < mean < DEFAULT_RLS_GAIN / 20.0
+    assert np.max(trajectory.rho) < 0.1
+
+
+def test_frozen_time_bound_scales_with_one_over_rho(dmp):
+    # A = A_0 + K_l rho E_1: K_l*(rho) = K_l*(1) / rho exactly; the binding
+    # tick of the point pass (nu constant after the ramp, so no
+    # interpolation) reproduces the frozen bound at its rho.  Tolerance:
+    # the bisections' rtol 1e-6, twice.
+    params, trajectory, _ = learning_empirical.point_model(1e4)
+    bound = learning_loop.predicted_boundary(params, trajectory, settle=0.6)
+    frozen = critical_gain(replace(params, nu=bound["nu"], rls_gain=bound["rho"]))
+    assert bound["K_l"] == pytest.approx(frozen, rel=3e-6)
+
+
+def _frozen_trajectory(rho, steps, nu=0.75, n=30):
+    # One kernel active with weight 1 and gain rho: the frozen phase.
+    kernel = np.zeros((steps, n))
+    kernel[:, 0] = 1.0
+    gain = np.zeros((steps, n))
+    gain[:, 0] = rho
+    return learning_loop.RhoTrajectory(
+        t=np.arange(steps) * 1e-3,
+        nu=np.full(steps, nu),
+        phase=np.ones(steps),
+        rho=np.full(steps, rho),
+        resets=(),
+        kernel=kernel,
+        gain=gain,
+    )
+
+
+@pytest.mark.parametrize("factor", [0.8, 1.5])
+def test_the_pass_map_on_a_frozen_phase_is_the_frozen_loop(factor):
+    # With one kernel held and a constant gain rho the pass map is the
+    # sampled loop of analysis.stability: its deviation from the
+    # equilibrium (x = p = offset, f = alpha_z beta_z offset, F = 0) follows
+    # A(K_l) exactly, below and above K_l*.  Tolerance: round-off over
+    # 3000 products (the two compute the ZOH blocks the same way).
+    params = AdmittanceLoopParams(k_env=1e4, nu=0.75, rls_gain=0.02)
+    K_l = factor * critical_gain(params)
+    steps, offset = 3000, -1e-3
+    run = learning_loop.simulate_normal_loop(
+        params, _frozen_trajectory(0.02, steps), K_l, np.full(steps, offset)
+    )
+    A = discrete_model(params, K_l)
+    alpha_beta = params.gains.alpha_z * params.gains.beta_z
+    state = np.array([-offset, 0.0, -offset, 0.0, -alpha_beta * offset, 0.0])
+    F = np.empty(steps)
+    for k in range(steps):
+        F[k] = -params.k_env * state[0] - params.c_env * state[1]
+        state = A @ state
+    np.testing.assert_allclose(run.F, F, rtol=1e-7, atol=1e-9 * abs(F[0]))
+
+
+def test_unilateral_contact_opens_the_loop():
+    # A wall 1 mm into the path: far above K_l* the learner pulls the tool
+    # off and the force is never a pull (F <= 0 into the wall's normal).
+    params = AdmittanceLoopParams(k_env=1e4, nu=0.75, rls_gain=0.02)
+    steps = 3000
+    run = learning_loop.simulate_normal_loop(
+        params,
+        _frozen_trajectory(0.02, steps),
+        5.0 * critical_gain(params),
+        np.full(steps, -1e-3),
+        unilateral=True,
+    )
+    assert np.max(run.F) <= 0.0
+    assert np.any(run.F == 0.0)
+
+
+def test_leg_nu_ramps_to_the_leg_and_back():
+    nu = learning_loop.leg_nu([0.15, 0.0], [4.0, 1.0], tau=5.0)
+    assert nu.size == 5000
+    assert nu[0] == pytest.approx(0.75 / 500)
+    assert nu[3999] == pytest.approx(0.75)
+    assert nu[-1] == 0.0
+
+
+def test_bad_inputs_name_themselves():
+    with pytest.raises(ValueError, match="durations"):
+        learning_loop.leg_nu([0.15], [-1.0], tau=5.0)
+    with pytest.raises(ValueError, match="K_l"):
+        learning_empirical.run_contact_segment(1e4, -1.0)
+    with pytest.raises(ValueError, match="k_env"):
+        learning_empirical.point_scenario(math.inf)
+
+
+@pytest.mark.slow
+def test_prediction_brackets_the_full_stack_at_one_stiffness():
+    # The pass map's prediction against the full point diagram at 1e4 N/m:
+    # at the prediction the run stays bounded (the safe side) and at 1.5 x
+    # it diverges (within the goal's 1.5 x): one bisection step either side.
+    k_env = 1e4
+    params, trajectory, offset = learning_empirical.point_model(k_env)
+    predicted = learning_loop.pass_boundary(
+        params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
+    )
+    at = learning_empirical.run_contact_segment(k_env, predicted)
+    above = learning_empirical.run_contact_segment(k_env, 1.5 * predicted)
+    assert not at.diverged, at
+    assert above.diverged, above
