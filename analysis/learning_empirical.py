@@ -21,6 +21,7 @@ per k_env in a process pool.
 from __future__ import annotations
 
 import math
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
@@ -158,7 +159,7 @@ def diverged(peak_force: float, limit: float, fault_ticks: int) -> bool:
     """The divergence criterion: the force passed the limit, or it was not
     finite, or the learner's guard refused an update (weights or P no
     longer finite: the loop had already run away)."""
-    return not (peak_force <= limit) or fault_ticks > 0
+    return bool(not (peak_force <= limit) or fault_ticks > 0)
 
 
 _DMP = {}
@@ -240,7 +241,7 @@ def empirical_boundary(k_env: float, guess: float, *, rtol: float = 0.25) -> dic
 
     def is_stable(K):
         run = run_contact_segment(k_env, K)
-        runs.append([run.K_l, run.diverged, run.peak_force])
+        runs.append([run.K_l, bool(run.diverged), run.peak_force])
         return not run.diverged
 
     stable = bisect_stable_gain(is_stable, guess, rtol)
@@ -265,5 +266,8 @@ def empirical_boundaries(guesses: dict, *, rtol: float = 0.25, workers: int = 2)
     tasks = [(float(k), float(g), rtol) for k, g in guesses.items()]
     if workers <= 1 or len(tasks) == 1:
         return [_boundary_task(task) for task in tasks]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    # spawn, not fork: a forked child inherits the parent's pydrake and
+    # numba state (a pool of forked workers left one idle for minutes).
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         return list(pool.map(_boundary_task, tasks))

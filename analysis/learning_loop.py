@@ -24,23 +24,27 @@ normal loop A = A_0 + K_l rho E_1 (:func:`kinrefine.analysis.stability.
 discrete_model_parts`), so the critical gain scales exactly with 1 / rho:
 K_l*(rho) = K_l*(1) / rho.
 
-The prediction (:func:`predicted_boundary`), a frozen-time bound at the P
-the pass reaches: at each tick k the loop frozen at (nu_k, rho_k) is stable
-iff K_l < K_l*(1; nu_k) / rho_k; the predicted boundary is the smallest of
-these over the contact segment at speed, after the first ``settle``
-seconds.  What
-it proves: the frozen-time loop is stable at every tick of the segment.
-What it assumes: that frozen-time stability at every tick implies
-stability of the time-varying loop; true when rho and nu vary slowly
-against the loop's dominant mode (rho changes by a few per cent per 10 ms
-here, the dominant mode's period near the boundary is ~10-20 ms), not a
-theorem.  The ``settle`` window leaves out the transient after a reset,
-where the filtered regressor is still rising from 0 (rho is small there
-anyway; with ``regressor="kernel"`` a reset gives the frozen bound's
-0.386 for a few ticks, then the bound is of that instant).  Unilateral
-contact: the loop exists only while the tool presses (F > 0); a stable
-frozen loop that separates is open there, so it can only remove ticks from
-the minimum: the bound over the contact segment holds for it too.
+Two predictions.  (i) The frozen-time bound at the P the pass reaches
+(:func:`predicted_boundary`): at tick k the loop frozen at (nu_k, rho_k)
+is stable iff K_l < K_l*(1; nu_k) / rho_k; the bound is the smallest over
+the ticks at speed after ``settle``.  It proves that the frozen loop is
+stable at every tick, and assumes the phase frozen: the weight a tick
+writes keeps acting on the forcing.  The phase moves on, though: a kernel
+is active for ~0.2 s while the CDMP's lag is 1 / w_c ~ 0.3 s, so the
+learner is a leaky integrator over the kernels it crosses, and this bound
+is one to two orders of magnitude low (docs/experiments).  (ii) The pass
+map (:func:`simulate_normal_loop`, :func:`pass_boundary`): the normal
+loop over the whole pass as a time-varying linear map, f_k = x(s_k)^T W,
+W moved by eq (25)'s gain vector of the actual P, the CDMP (eqs 1-2) and
+the arm exact ZOH per tick; its boundary is the smallest K_l at which the
+pass's force passes the divergence criterion (:func:`pass_diverges`, the
+one the full stack is judged by).  It proves nothing beyond the pass it
+simulates: it is a prediction for that pass, linear, without the hand's
+noise, the rotational loop or the plant's own integrator; it assumes the
+nu(t) of the plan.  Unilateral contact (``unilateral=True``): the
+environment only pushes, the arm is free while the tool is off it; the
+force cannot then grow as a pull and the criterion, a force, does not
+trip (the divergent loop chatters on and off the contact instead).
 
 Findings and the table: ``docs/experiments/stability_learning.md``.
 """
