@@ -238,6 +238,10 @@ class NormalLoopRun:
     f: np.ndarray
 
 
+_RUNAWAY_FORCE = 1e100
+""":func:`simulate_normal_loop` stops a pass whose force passes this [N]."""
+
+
 def _arm_input_blocks(params: AdmittanceLoopParams, k_env: float):
     """ZOH of the arm on [x, x'] with inputs [p, p', p'', o] held over the
     tick: o the environment's rest position (the hand's target), F =
@@ -335,9 +339,11 @@ def simulate_normal_loop(
             a10 * x + a11 * v + sum(bi * ui for bi, ui in zip(b1, u)),
         )
         p, z = c00 * p + c01 * z + g0 * f, c10 * p + c11 * z + g1 * f
-        W += gain[k] * (K_l * measured)
-        if not (math.isfinite(F) and math.isfinite(W[0] + W[-1])):
+        if not abs(F) < _RUNAWAY_FORCE:
+            # Diverged past any criterion: stop before the state overflows
+            # (the rest of F stays inf).
             break
+        W += gain[k] * (K_l * measured)
     return NormalLoopRun(t=trajectory.t, F=F_log, f=forcing)
 
 

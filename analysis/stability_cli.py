@@ -6,8 +6,13 @@ Usage::
     kinrefine stability --variant b --robot ur10 --scheduler-demo --out DIR
     kinrefine stability --variant a --robot panda --out DIR
     kinrefine stability --variant c --robot lwr4 --out DIR
+    kinrefine stability --loop learning --out DIR [--quick]
 
-Each variant has the loops through the environment that Section III names
+These analyse the learner frozen after a reset (``--loop frozen``, the
+default); ``--loop learning`` (:mod:`~kinrefine.analysis.learning_cli`) the
+learner that runs, ``--loop phase`` (:mod:`~kinrefine.analysis.phase_cli`)
+eq (18)'s loop.  Each variant has the loops through the environment that
+Section III names
 (:mod:`kinrefine.analysis.stability`, :mod:`~kinrefine.analysis.stability_variants`,
 :mod:`~kinrefine.analysis.stability_multibody`):
 

@@ -167,3 +167,18 @@ def test_prediction_brackets_the_full_stack_at_one_stiffness():
     above = learning_empirical.run_contact_segment(k_env, 1.5 * predicted)
     assert not at.diverged, at
     assert above.diverged, above
+
+
+def test_the_learning_loop_cli_refuses_another_variant(tmp_path, capsys):
+    import argparse
+
+    from kinrefine.analysis.stability_cli import add_stability_parser, command_stability
+
+    parser = argparse.ArgumentParser()
+    add_stability_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(
+        ["stability", "--loop", "learning", "--variant", "a", "--out", str(tmp_path)]
+    )
+    assert command_stability(args) == 2
+    assert "--loop learning is variant b" in capsys.readouterr().out
+    assert not any(tmp_path.iterdir())
