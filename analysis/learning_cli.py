@@ -160,7 +160,8 @@ def compute_learning_report(quick: bool = False, workers: int = 2) -> dict:
         entry["predicted"] = {name: _finite_or_none(predicted[name]) for name in names}
         if "boundary" in entry:
             entry["ratio"] = {
-                name: predicted[name] / entry["boundary"] for name in names
+                name: _finite_or_none(predicted[name] / entry["boundary"])
+                for name in names
             }
     report["seconds"] = time.perf_counter() - start
     return report
@@ -272,7 +273,8 @@ def command_learning_stability(args) -> int:
     for entry in report["empirical"]:
         if "boundary" in entry:
             ratios = ", ".join(
-                f"{name} {value:.2f}" for name, value in entry["ratio"].items()
+                f"{name} {value:.2g}" if value is not None else f"{name} inf"
+                for name, value in entry["ratio"].items()
             )
             print(
                 f"k_env {entry['k_env']:.0e} N/m: boundary {entry['boundary']:.3g} "

@@ -154,7 +154,7 @@ def test_bad_inputs_name_themselves():
 def test_prediction_brackets_the_full_stack_at_one_stiffness():
     # The pass map's prediction against the full point diagram at 1e2 N/m,
     # the stiffness where it meets the goal (docs/experiments/
-    # stability_learning.md; at 1e4 and 1e6 N/m it is 2-100 x low, on the
+    # stability_learning.md; at 1e4 and 1e6 N/m it is 4-100 x low, on the
     # safe side): at the prediction the run stays bounded (the safe side)
     # and at 1.5 x it diverges (within the goal's 1.5 x): one bisection
     # step either side.  Two runs of ~30 s each on the loaded machine.
