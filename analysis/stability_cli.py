@@ -6,9 +6,14 @@ Usage::
     kinrefine stability --variant b --robot ur10 --scheduler-demo --out DIR
     kinrefine stability --variant a --robot panda --out DIR
     kinrefine stability --variant c --robot lwr4 --out DIR
-    kinrefine stability --loop phase|passes --out DIR [--quick]
+    kinrefine stability --loop learning|phase|passes --out DIR [--quick]
 
-Each variant has the loops through the environment that Section III names
+These analyse the learner frozen after a reset (``--loop frozen``, the
+default); ``--loop learning`` (:mod:`~kinrefine.analysis.learning_cli`) the
+learner that runs, ``--loop phase`` (:mod:`~kinrefine.analysis.phase_cli`)
+eq (18)'s loop, ``--loop passes`` (:mod:`~kinrefine.analysis.pass_cli`)
+the pass-to-pass convergence.  Each variant has the loops through the environment that
+Section III names
 (:mod:`kinrefine.analysis.stability`, :mod:`~kinrefine.analysis.stability_variants`,
 :mod:`~kinrefine.analysis.stability_multibody`):
 
@@ -500,11 +505,14 @@ def add_stability_parser(subparsers):
     parser.add_argument("--quick", action="store_true", help="12 x 12 grids")
     parser.add_argument(
         "--loop",
-        choices=("learning", "phase", "passes"),
-        default="learning",
-        help="learning (default): the loops of --variant; phase: eq (18)'s "
-        "admittance loop against an environment ahead (--robot ur10|panda); "
-        "passes: pass-to-pass convergence of eqs (25)-(26) against kappa",
+        choices=("frozen", "learning", "phase", "passes"),
+        default="frozen",
+        help="frozen (default): the loops of --variant with the learner "
+        "frozen after a reset; learning: eq (25)'s loop with the learner that "
+        "runs, predicted and found in the point diagram (variant b); phase: "
+        "eq (18)'s admittance loop against an environment ahead "
+        "(--robot ur10|panda); passes: pass-to-pass convergence of eqs "
+        "(25)-(26) against kappa",
     )
     parser.add_argument(
         "--scheduler-demo",
@@ -572,10 +580,15 @@ def command_stability(args) -> int:
     if getattr(args, "scheduler_demo", False):
         return command_scheduler_demo(args)
     check_output_folder(args.out)
-    if getattr(args, "loop", "learning") == "phase":
+    loop = getattr(args, "loop", "frozen")
+    if loop == "phase":
         return command_phase_stability(args)
-    if getattr(args, "loop", "learning") == "passes":
+    if loop == "passes":
         return command_passes_stability(args)
+    if loop == "learning":
+        from kinrefine.analysis.learning_cli import command_learning_stability
+
+        return command_learning_stability(args)
     try:
         report = compute_stability_report(args.variant, args.robot, args.quick)
     except ValueError as error:
