@@ -570,7 +570,7 @@ def _positive_float(text: str) -> float:
 
 
 ANALYSIS_COMMANDS = {
-    "stability": "critical gain against environment stiffness (issue 5)",
+    "stability": "critical gains of the learning, phase and pass-to-pass loops",
     "figures": "regenerate every figure from simulations (PDF and PNG)",
 }
 """Subcommands whose parsers live in analysis modules that take seconds to

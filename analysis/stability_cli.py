@@ -491,7 +491,7 @@ def add_stability_parser(subparsers):
     """Register ``stability`` on an argparse subparsers object."""
     parser = subparsers.add_parser(
         "stability",
-        help="critical gain against environment stiffness (issue 5)",
+        help="critical gains of the learning, phase and pass-to-pass loops",
         description=__doc__.split("\n\n")[0],
     )
     parser.add_argument("--variant", choices=sorted(VARIANT_ROBOTS), default="b")

@@ -214,8 +214,12 @@ def _gain_port_session(dmp, K_l_source, backend):
     return stack.GetOutputPort("weights").Eval(context).copy()
 
 
+# The numba case is slow (its own compilation, ~15 s) and in the slow lane.
 @pytest.mark.parametrize(
-    "backend", ["python", "numba"] if refinement_stack.stack_kernel else ["python"]
+    "backend",
+    ["python", pytest.param("numba", marks=pytest.mark.slow)]
+    if refinement_stack.stack_kernel
+    else ["python"],
 )
 def test_the_gain_port_replaces_the_parameter(dmp, backend):
     initial = dmp.weights_vector()

@@ -293,9 +293,8 @@ def test_zero_gain_leaves_the_weights_exactly_unchanged(dmp, regressor):
     assert learner.GetOutputPort("resynchronisations").Eval(context)[0] == 0
 
 
-@pytest.mark.parametrize(
-    "regressor", ["filtered", pytest.param("augmented", marks=pytest.mark.slow)]
-)
+@pytest.mark.slow
+@pytest.mark.parametrize("regressor", ["filtered", "augmented"])
 def test_no_covariance_wind_up_while_holding_still(dmp, regressor):
     params = RlsParams(
         K_l=tuple(displacement_gain(dmp.gains, 0.5)),

@@ -51,6 +51,9 @@ def test_variant_c_quick_writes_json_and_figures(tmp_path):
                 assert (tmp_path / f"{name}_{figure}.{suffix}").stat().st_size > 1000
 
 
+# Slow: the learning, phase and passes loops' CLI tests cover the command in
+# the fast lane.
+@pytest.mark.slow
 def test_variant_b_quick_has_every_method_and_the_multibody_map(tmp_path):
     report = compute_stability_report("b", quick=True)
     loop = report["loops"]["normal_learning"]

@@ -124,14 +124,8 @@ def test_free_space_and_a_stiffer_joint_loop():
     assert diagram_state(dut.diagram.CreateDefaultContext()).size == 17
 
 
-# The middle stiffness in the fast lane, the others in the slow one.
-@pytest.mark.parametrize(
-    "k_env",
-    [
-        k if k == TIME_DOMAIN_K_ENV[1] else pytest.param(k, marks=pytest.mark.slow)
-        for k in TIME_DOMAIN_K_ENV
-    ],
-)
+@pytest.mark.slow
+@pytest.mark.parametrize("k_env", TIME_DOMAIN_K_ENV)
 def test_nonlinear_ur10_loop_is_bounded_below_and_diverges_above_critical(loop, k_env):
     dut = confirm_multibody_in_time_domain(k_env, (0.8, 1.2), loop=loop)
     bounded, divergent = dut.checks
