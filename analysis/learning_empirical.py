@@ -157,8 +157,9 @@ class ContactRun:
 
 def diverged(peak_force: float, limit: float, fault_ticks: int) -> bool:
     """The divergence criterion: the force passed the limit, or it was not
-    finite, or the learner's guard refused an update (weights or P no
-    longer finite: the loop had already run away)."""
+    finite, or the learner's divergence guard refused an update (weights or
+    P no longer finite: the loop had already run away; the envelope guard
+    is off in these runs)."""
     return bool(not (peak_force <= limit) or fault_ticks > 0)
 
 
@@ -182,7 +183,12 @@ def run_contact_segment(
     K_l = positive_finite("K_l", K_l)
     scenario = point_scenario(k_env)
     dmp = _policy(scenario.num_kernels)
-    handles = make_point_diagram(dmp, scenario)
+    # The boundary sought is the method's own, so the envelope guard is off:
+    # at high K_l it refuses updates of runs whose force stays bounded (36
+    # ticks at K_l = 2235 against the 100 N/m hand, peak 21 N), which the
+    # criterion below would count as divergence.  The divergence guard
+    # (weights or P not finite) stays on.
+    handles = make_point_diagram(dmp, scenario, envelope_m=None)
     simulator = Simulator(handles.diagram)
     root = simulator.get_mutable_context()
     plant_context = handles.plant.GetMyMutableContextFromRoot(root)

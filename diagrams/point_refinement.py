@@ -80,6 +80,7 @@ from kinrefine.systems.phase_controller import PhaseController, PhaseControllerP
 from kinrefine.systems.plant_adapters import FreeBodyState, SpatialForceApplier
 from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import (
+    DEFAULT_ENVELOPE_M,
     REGRESSORS,
     RlsLearner,
     RlsParams,
@@ -505,6 +506,7 @@ def make_point_diagram(
     *,
     fused: bool = True,
     backend: str | None = None,
+    envelope_m: float | None = DEFAULT_ENVELOPE_M,
 ) -> PointDiagram:
     """Build the compliant-tool refinement diagram for one scenario.
 
@@ -519,6 +521,10 @@ def make_point_diagram(
             the fused stack's being the value applied one tick earlier.
         backend: the fused stack's ``backend`` (``"numba"``, ``"python"``
             or None for its default); unused when not ``fused``.
+        envelope_m: the learner's envelope guard
+            (:attr:`~kinrefine.systems.rls_learner.RlsParams.envelope_m`);
+            None switches it off, as a search for the unguarded method's
+            stability boundary needs.
     """
     variant = VARIANTS[scenario.variant]
     builder = DiagramBuilder()
@@ -566,6 +572,7 @@ def make_point_diagram(
         forgetting=scenario.forgetting,
         gamma=scenario.learner_setting("gamma"),
         regressor=scenario.learner_setting("regressor"),
+        envelope_m=envelope_m,
     )
     # The tangent is trusted above 1 cm/s of path speed at nu = 1 (7 % of the
     # bundled path's peak): near the rest-to-rest ends the demonstrated
