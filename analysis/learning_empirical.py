@@ -26,8 +26,6 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
 from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
@@ -42,6 +40,7 @@ from kinrefine.diagrams.point_refinement import (
     PointScenario,
     bump,
     make_point_diagram,
+    place_tool_at_start,
 )
 from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.models.validation import positive_finite
@@ -191,13 +190,7 @@ def run_contact_segment(
     handles = make_point_diagram(dmp, scenario, envelope_m=None)
     simulator = Simulator(handles.diagram)
     root = simulator.get_mutable_context()
-    plant_context = handles.plant.GetMyMutableContextFromRoot(root)
-    x0 = dmp.initial_state()
-    handles.plant.SetFreeBodyPose(
-        plant_context,
-        handles.plant.GetBodyByName("tool"),
-        RigidTransform(Quaternion(x0[6:10] / np.linalg.norm(x0[6:10])), x0[0:3]),
-    )
+    place_tool_at_start(handles, dmp, root)
     learner_context = handles.learner.GetMyMutableContextFromRoot(root)
     gain = handles.learner.GetGain(learner_context)
     gain[:3] = K_l

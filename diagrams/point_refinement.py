@@ -726,13 +726,7 @@ def run_point_refinement(
     diagram = handles.diagram
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()
-    plant_context = handles.plant.GetMyMutableContextFromRoot(root)
-    x0 = dmp.initial_state()
-    handles.plant.SetFreeBodyPose(
-        plant_context,
-        handles.plant.GetBodyByName("tool"),
-        _rigid_transform(x0[6:10], x0[0:3]),
-    )
+    place_tool_at_start(handles, dmp, root)
     learner_context = handles.learner.GetMyMutableContextFromRoot(root)
     operator_context = handles.operator.GetMyContextFromRoot(root)
     impedance_context = handles.impedance.GetMyMutableContextFromRoot(root)
@@ -923,6 +917,17 @@ def _replayed_scaling(replay, refined):
     """The speed of a replay relative to the demonstrated speed: d progress/dt * tau."""
     rate = np.gradient(replay.progress, replay.t)
     return rate * refined.tau
+
+
+def place_tool_at_start(handles: PointDiagram, dmp: CartesianDmp, root) -> None:
+    """Put the free tool of ``handles`` at the pose the policy starts from,
+    in the diagram's root context ``root``."""
+    x0 = dmp.initial_state()
+    handles.plant.SetFreeBodyPose(
+        handles.plant.GetMyMutableContextFromRoot(root),
+        handles.plant.GetBodyByName("tool"),
+        _rigid_transform(x0[6:10], x0[0:3]),
+    )
 
 
 def _rigid_transform(q, p):
