@@ -337,9 +337,9 @@ def _simulate_point(scenario, args, out: Path) -> list:
     from kinrefine.diagrams.point_refinement import (
         point_batch_baselines,
         run_point_refinement,
-        write_metrics,
     )
     from kinrefine.diagrams.scenario_files import dump_scenario
+    from kinrefine.diagrams.session import write_metrics
     from kinrefine.systems.policy_file import save_policy
 
     variant = scenario.variant

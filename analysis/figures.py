@@ -261,9 +261,9 @@ def _point_source(variant: str, quick: bool) -> _Source:
         from kinrefine.diagrams.point_refinement import (
             point_batch_baselines,
             run_point_refinement,
-            write_metrics,
         )
         from kinrefine.diagrams.scenario_files import dump_scenario
+        from kinrefine.diagrams.session import write_metrics
 
         folder = state.data_dir(name)
         dump_scenario(scenario, folder / "scenario.yaml")
@@ -323,7 +323,7 @@ def _panda_pih_source(quick: bool) -> _Source:
             plot_panda_paths,
             run_panda_pih,
         )
-        from kinrefine.diagrams.point_refinement import write_metrics
+        from kinrefine.diagrams.session import write_metrics
 
         result = run_panda_pih(scenario)
         write_metrics(state.data_dir("panda-pih") / "metrics.json", result.metrics)
@@ -354,7 +354,7 @@ def _panda_grinding_source(quick: bool) -> _Source:
             plot_grinding_paths,
             run_panda_grinding,
         )
-        from kinrefine.diagrams.point_refinement import write_metrics
+        from kinrefine.diagrams.session import write_metrics
 
         result = run_panda_grinding(scenario, first_shoe_replay=not quick)
         folder = state.data_dir("panda-grinding")

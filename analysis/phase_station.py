@@ -43,7 +43,7 @@ from kinrefine.analysis.phase_loop import (
     oscillation_metrics,
 )
 from kinrefine.diagrams import ur10_assembly
-from kinrefine.diagrams.station_run import solve_start_ik, start_station
+from kinrefine.diagrams.station import solve_start_ik, start_station
 from kinrefine.models.environments import (
     DEFAULT_DISSIPATION,
     effective_normal_stiffness,

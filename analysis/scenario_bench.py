@@ -66,7 +66,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from kinrefine.diagrams import dual_lwr, panda_grinding, panda_refinement, ur10_assembly
 from kinrefine.diagrams.scenario_registry import ROBOT_SCENARIO_NAMES
-from kinrefine.diagrams.station_run import run_autonomously
+from kinrefine.diagrams.session import run_autonomously
 from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.systems import station_backend
 from kinrefine.systems.cdmp import CartesianDmp

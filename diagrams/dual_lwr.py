@@ -55,7 +55,6 @@ Decisions, findings and the ``metrics.json`` keys:
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -78,9 +77,8 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
+from kinrefine.diagrams.pass_plan import LegProgress
 from kinrefine.diagrams.path_plots import draw_policy_paths, pass_policies
-from kinrefine.diagrams.point_refinement import policy_error, write_metrics
 from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.diagrams.scenario_files import (
     check_choice,
@@ -89,6 +87,15 @@ from kinrefine.diagrams.scenario_files import (
     check_passes,
     check_vector,
 )
+from kinrefine.diagrams.session import (
+    GuidedSession,
+    collect_logs,
+    pass_metrics,
+    scenario_dict,
+    window_max,
+    write_session_outputs,
+)
+from kinrefine.diagrams.station import add_visualizer
 from kinrefine.models.environments import add_pole_socket
 from kinrefine.models.lwr4 import add_dual_lwr4
 from kinrefine.models.quaternions import quat_exp, quat_multiply
@@ -609,10 +616,7 @@ def make_dual_lwr_station(
     contact = builder.AddSystem(ContactForceOnBody(tools[0].body.index()))
     connect(plant.get_contact_results_output_port(), contact.get_input_port())
 
-    if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer
-
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    add_visualizer(builder, scene_graph, meshcat)
 
     log_period = (
         scenario.time_step if scenario.log_period is None else scenario.log_period
@@ -740,7 +744,7 @@ def simulate_dual_lwr(
 # --------------------------------------------------------- dual-lwr-poles
 ROLLOUT_STEP = 1e-3
 """Step of the kinematic rollouts that define and measure paths [s]
-(:func:`~kinrefine.diagrams.point_refinement.policy_error` uses 1 ms)."""
+(:func:`~kinrefine.diagrams.session.policy_error` uses 1 ms)."""
 
 OPERATOR_TIME_STEP = 1e-3
 """The hand's planning period [s]; its wrench follows the measured tool at
@@ -919,22 +923,17 @@ def relative_errors(logs) -> dict:
     }
 
 
-def _window_max(times, values, start, end) -> float:
-    window = (times > start) & (times <= end)
-    return float(values[window].max()) if np.any(window) else 0.0
-
-
 def _relative_metrics(times, errors, start, end, station: DualLwrScenario) -> dict:
-    lateral = _window_max(times, errors["lateral"], start, end)
-    tilt = _window_max(times, errors["tilt"], start, end)
+    lateral = window_max(times, errors["lateral"], start, end)
+    tilt = window_max(times, errors["tilt"], start, end)
     return {
         "relative_lateral_error_max_m": lateral,
-        "relative_axial_error_max_m": _window_max(times, errors["axial"], start, end),
-        "relative_position_error_max_m": _window_max(
+        "relative_axial_error_max_m": window_max(times, errors["axial"], start, end),
+        "relative_position_error_max_m": window_max(
             times, errors["position"], start, end
         ),
         "relative_tilt_error_max_rad": tilt,
-        "relative_angle_error_max_rad": _window_max(times, errors["angle"], start, end),
+        "relative_angle_error_max_rad": window_max(times, errors["angle"], start, end),
         "relative_within_tolerance": bool(
             lateral < station.relative_position_tolerance_m
             and tilt < station.relative_angle_tolerance_rad
@@ -1034,70 +1033,48 @@ def run_dual_lwr_poles(
     simulator.Initialize()
     build_wall = time.perf_counter() - wall_start
 
-    snapshots = [{"time": 0.0, "policy": policy, "wall": 0.0}]
-    clock = {"pass_wall": time.perf_counter()}
-
-    def pass_ended():
-        now = time.perf_counter()
-        snapshots.append(
-            {
-                "time": root.get_time(),
-                "policy": station.stack.refined_policy(stack_context),
-                "wall": now - clock["pass_wall"],
-            }
-        )
-        clock["pass_wall"] = now
-
     simulate_start = time.perf_counter()
+    guided = GuidedSession(simulator, station.stack, stack_context, policy)
     watch = LegProgress(progress, operator.plan, scenario.operator.turn_pause)
-    run_pass_plan(
-        lambda dt: simulator.AdvanceTo(root.get_time() + dt),
+    guided.run(
         lambda: watch(
-            root.get_time(),
+            guided.time,
             int(operator.get_leg_output_port().Eval(operator_context)[0]),
         ),
         pass_of_leg,
-        keep_going=lambda: root.get_time() < scenario.max_session_time,
-        on_pass_end=pass_ended,
+        keep_going=lambda: guided.time < scenario.max_session_time,
+        velocity_pass=False,
     )
     simulate_wall = time.perf_counter() - simulate_start
-    session_end = root.get_time()
+    snapshots, session_end, refined = guided.snapshots, guided.end, guided.refined
     metrics_start = time.perf_counter()
-    logs = {name: logger.FindLog(root) for name, logger in station.loggers.items()}
-    refined = station.stack.refined_policy(stack_context)
+    logs = collect_logs(station.loggers, root)
 
     times = logs["relative_error"].sample_times()
     errors = relative_errors(logs)
     contact = np.linalg.norm(logs["contact"].data(), axis=0)
     hand = np.linalg.norm(logs["hand"].data()[3:6], axis=0)
     metrics = {
-        "scenario": json.loads(json.dumps(dataclasses.asdict(scenario), default=str)),
+        "scenario": scenario_dict(scenario),
         "quick": bool(quick),
         "tolerances": {
             "relative_lateral_m": station_scenario.relative_position_tolerance_m,
             "relative_tilt_rad": station_scenario.relative_angle_tolerance_rad,
         },
     }
-    metrics["passes"] = []
-    previous = 0.0
-    for index, snapshot in enumerate(snapshots):
-        entry = policy_error(snapshot["policy"], target)
-        if index > 0:
-            end = snapshot["time"]
-            entry.update(
-                _relative_metrics(times, errors, previous, end, station_scenario)
-            )
-            duration = end - previous
-            entry.update(
-                {
-                    "max_contact_force_N": _window_max(times, contact, previous, end),
-                    "max_hand_force_N": _window_max(times, hand, previous, end),
-                    "duration_s": duration,
-                    "realtime_factor": duration / snapshot["wall"],
-                }
-            )
-            previous = end
-        metrics["passes"].append(entry)
+
+    def between(index, previous, snapshot):
+        end = snapshot["time"]
+        duration = end - previous
+        return {
+            **_relative_metrics(times, errors, previous, end, station_scenario),
+            "max_contact_force_N": window_max(times, contact, previous, end),
+            "max_hand_force_N": window_max(times, hand, previous, end),
+            "duration_s": duration,
+            "realtime_factor": duration / snapshot["wall"],
+        }
+
+    metrics["passes"] = pass_metrics(snapshots, target, 0.0, between)
     session = _relative_metrics(times, errors, 0.0, session_end, station_scenario)
     session.update(
         {
@@ -1254,10 +1231,11 @@ def insert_poles(
 
 def write_outputs(result: DualLwrPolesResult, out_dir) -> list[Path]:
     """metrics.json and the figure ``paths`` (PNG, PDF) under ``out_dir``."""
-    out = Path(out_dir)
-    written = [write_metrics(out / "metrics.json", result.metrics)]
-    written += plot_poles(result, out / "paths")
-    return written
+    return write_session_outputs(
+        result.metrics,
+        out_dir,
+        [("paths", lambda path: plot_poles(result, path))],
+    )
 
 
 def plot_poles(result: DualLwrPolesResult, path_without_suffix) -> list[Path]:

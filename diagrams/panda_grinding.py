@@ -31,8 +31,6 @@ Decisions, findings and the ``metrics.json`` keys:
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -41,22 +39,16 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     ConstantVectorSource,
-    LogVectorOutput,
     Multiplexer,
 )
 from scipy.ndimage import median_filter
 
-from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes, run_pass_plan
+from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes
 from kinrefine.diagrams.path_plots import draw_policy_paths, pass_policies
-from kinrefine.diagrams.point_refinement import (
-    policy_error,
-    speed_profile_from_logs,
-    write_metrics,
-)
 from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.diagrams.scenario_files import (
     check_integer,
@@ -64,9 +56,33 @@ from kinrefine.diagrams.scenario_files import (
     check_number,
     check_passes,
 )
-from kinrefine.diagrams.station_run import (
+from kinrefine.diagrams.session import (
+    GuidedSession,
+    collect_logs,
+    force_window,
+    outcome_timing,
+    pass_metrics,
+    replay_autonomously,
+    scenario_dict,
+    simulation_metrics,
+    velocity_pass_metrics,
+    write_session_outputs,
+)
+from kinrefine.diagrams.station import (
+    TIME_STEP,
+    Station,
     StationRun,
-    run_autonomously,
+    add_drive,
+    add_hand,
+    add_loggers,
+    add_operator,
+    add_visualizer,
+    add_wrench_stack,
+    connect_by_name,
+    connect_drive,
+    connect_impedance_controller,
+    operator_legs,
+    session_ports,
     solve_start_ik,
     start_station,
 )
@@ -78,24 +94,17 @@ from kinrefine.models.environments import (
 )
 from kinrefine.models.panda import add_panda
 from kinrefine.models.tools import add_tool
-from kinrefine.systems.autonomous_drive import AutonomousDrive
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.contact_pressing import ContactForceOnBody, PressingOffset
 from kinrefine.systems.free_body_impedance import ImpedanceGains
-from kinrefine.systems.frenet_serret import frame_at_path_start
 from kinrefine.systems.fs_impedance import FsImpedanceController
 from kinrefine.systems.human_operator import (
-    HumanOperator,
     Leg,
     OperatorParams,
     TargetPath,
 )
 from kinrefine.systems.phase_controller import PhaseControllerParams
-from kinrefine.systems.point_wrench_applier import PointWrenchApplier
-from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import RlsParams, displacement_gain
-
-TIME_STEP = 1e-3
 
 GRINDING_GAINS = ImpedanceGains((3000.0, 500.0, 500.0), (30.0, 10.0, 10.0))
 """The paper's Panda stiffness along t, n, b [N/m]; rotation [N m/rad]."""
@@ -334,40 +343,27 @@ def fit_policy(scenario: PandaGrindingScenario) -> CartesianDmp:
 
 
 def _legs(scenario: PandaGrindingScenario, with_operator: bool):
-    legs, pass_of_leg = [], []
-    if with_operator:
-        legs, pass_of_leg = legs_of_passes(scenario.passes)
-        if scenario.velocity_profile:
-            knots = [[float(a), float(b)] for a, b in scenario.velocity_profile]
-            # Back to the start first (a no-op after a pass that ends there).
-            legs.append(Leg(to=0.0, speed=0.2))
-            pass_of_leg.append(-1)
-            legs.append(Leg(to=1.0, speed=knots[0][1], speed_profile=knots))
-            pass_of_leg.append(-1)
-    if not legs:
-        legs.append(Leg(to=1.0, speed=0.2))
-        pass_of_leg.append(-1)
-    return legs, pass_of_leg
+    if not with_operator:
+        return operator_legs([], [])
+    legs, pass_of_leg = legs_of_passes(scenario.passes)
+    velocity = None
+    if scenario.velocity_profile:
+        knots = [[float(a), float(b)] for a, b in scenario.velocity_profile]
+        # Back to the start first (a no-op after a pass that ends there).
+        velocity = (
+            Leg(to=0.0, speed=0.2),
+            Leg(to=1.0, speed=knots[0][1], speed_profile=knots),
+        )
+    return operator_legs(legs, pass_of_leg, velocity)
 
 
-@dataclass
-class GrindingStation:
-    """The built diagram and handles to its systems and loggers."""
+@dataclass(kw_only=True)
+class GrindingStation(Station):
+    """The grinding :class:`~kinrefine.diagrams.station.Station`: also the
+    grinder ``tool`` and the station's ``shoe``."""
 
-    diagram: object
-    plant: MultibodyPlant
-    robot: object
     tool: object
     shoe: CurvedSurface
-    controller: object
-    stack: RefinementStack
-    operator: HumanOperator
-    drive: AutonomousDrive
-    loggers: dict
-    pass_of_leg: list
-    target: TargetPath
-    dmp: CartesianDmp
-    K_l: np.ndarray
 
 
 def add_grinding_scene(
@@ -406,6 +402,7 @@ def make_grinding_station(
     *,
     shoe_variant: str = "second",
     with_operator: bool = True,
+    meshcat=None,
 ) -> GrindingStation:
     """Build the grinding station around ``dmp`` with one shoe.
 
@@ -415,6 +412,7 @@ def make_grinding_station(
         shoe_variant: "first" or "second".
         with_operator: the scenario's pass plan for the hand; False for a
             replay station (the operator is then let go by the caller).
+        meshcat: a Meshcat to draw the station in, or None.
     """
     if shoe_variant not in SHOE_VARIANTS:
         raise ValueError(f"shoe_variant must be one of {SHOE_VARIANTS}")
@@ -427,94 +425,60 @@ def make_grinding_station(
         FsImpedanceController(plant, robot.model_instance, tool.frame_E, GRINDING_GAINS)
     )
     K_l = displacement_gain(dmp.gains, scenario.learning_fraction)
-    stack = builder.AddSystem(
-        RefinementStack(
-            dmp,
-            phase_mode="wrench",
-            displacement=scenario.displacement,
-            rls_params=RlsParams(
-                K_l=tuple(K_l), gamma=scenario.gamma, regressor=scenario.regressor
-            ),
-            phase_params=scenario.phase_controller,
-            time_step=TIME_STEP,
-            min_speed=scenario.fs_min_speed,
-            initial_frame=frame_at_path_start(dmp, min_speed=scenario.fs_min_speed),
-        )
+    stack = add_wrench_stack(
+        builder,
+        dmp,
+        RlsParams(K_l=tuple(K_l), gamma=scenario.gamma, regressor=scenario.regressor),
+        displacement=scenario.displacement,
+        phase_params=scenario.phase_controller,
+        min_speed=scenario.fs_min_speed,
     )
     legs, pass_of_leg = _legs(scenario, with_operator)
-    operator = builder.AddSystem(
-        HumanOperator(target, legs, scenario.operator, time_step=TIME_STEP)
-    )
-    drive = builder.AddSystem(
-        AutonomousDrive(
-            scenario.phase_controller,
-            force_limit=scenario.force_limit_N,
-            time_step=TIME_STEP,
-        )
-    )
+    operator = add_operator(builder, target, legs, scenario.operator)
+    drive = add_drive(builder, scenario.phase_controller, scenario.force_limit_N)
     contact = builder.AddSystem(ContactForceOnBody(tool.body.index()))
     depth = scenario.pressing_depth() if scenario.pressing_compensation else 0.0
     pressing = builder.AddSystem(PressingOffset(depth, scenario.contact_gate_N))
-    applier = builder.AddSystem(
-        PointWrenchApplier(tool.body.index(), np.array((0.0, 0.0, tool.length)))
-    )
+    add_hand(builder, plant, operator, tool.body, np.array((0.0, 0.0, tool.length)))
 
     connect = builder.Connect
-    connect(
-        plant.get_state_output_port(robot.model_instance),
-        controller.get_estimated_state_input_port(),
-    )
-    connect(
-        controller.GetOutputPort("actuation"),
-        plant.get_actuation_input_port(robot.model_instance),
-    )
-    for name in ("p_WD", "quaternion_WD", "V_WD", "A_WD", "R_WF"):
-        connect(stack.GetOutputPort(name), controller.GetInputPort(name))
-    measured = {
-        "p_WT": controller.GetOutputPort("p_WE"),
-        "quaternion_WT": controller.GetOutputPort("quaternion_WE"),
-        "V_WT": controller.GetOutputPort("V_WE"),
-    }
-    for name, port in measured.items():
-        connect(port, operator.GetInputPort(name))
+    measured = connect_impedance_controller(builder, plant, robot, controller, stack)
+    connect_by_name(builder, operator, measured)
     connect(plant.get_contact_results_output_port(), contact.get_input_port())
     connect(measured["p_WT"], pressing.GetInputPort("p_WT"))
     connect(contact.get_output_port(), pressing.GetInputPort("f_W"))
     connect(pressing.get_output_port(), stack.GetInputPort("p_WT"))
     connect(measured["quaternion_WT"], stack.GetInputPort("quaternion_WT"))
     connect(stack.GetOutputPort("progress"), operator.GetInputPort("progress"))
-    connect(operator.GetOutputPort("wrench_T"), drive.GetInputPort("wrench_T"))
-    connect(measured["quaternion_WT"], drive.GetInputPort("quaternion_WT"))
-    connect(stack.GetOutputPort("t_p"), drive.GetInputPort("t_p"))
     # The guard watches the contact force, as [0; f] (the sensor's layout).
     no_torque = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
     guard_input = builder.AddSystem(Multiplexer([3, 3]))
     connect(no_torque.get_output_port(), guard_input.get_input_port(0))
     connect(contact.get_output_port(), guard_input.get_input_port(1))
-    connect(guard_input.get_output_port(), drive.GetInputPort("F_S"))
-    connect(drive.GetOutputPort("F_T"), stack.GetInputPort("F_T"))
-    connect(operator.GetOutputPort("wrench_W"), applier.get_input_port())
-    connect(applier.get_output_port(), plant.get_applied_spatial_force_input_port())
+    connect_drive(
+        builder,
+        drive,
+        stack,
+        wrench_T=operator.GetOutputPort("wrench_T"),
+        quaternion_WT=measured["quaternion_WT"],
+        F_S=guard_input.get_output_port(),
+    )
 
-    def log(port):
-        return LogVectorOutput(port, builder, publish_period=TIME_STEP)
-
-    loggers = {
-        "q": log(plant.get_state_output_port(robot.model_instance)),
-        "f_contact": log(contact.get_output_port()),
-        "p_WE": log(measured["p_WT"]),
-        "hand": log(operator.GetOutputPort("wrench_W")),
-        "nu": log(stack.GetOutputPort("nu")),
-        "progress": log(stack.GetOutputPort("progress")),
-        "cdmp": log(stack.GetOutputPort("cdmp_state")),
-        "leg": log(operator.GetOutputPort("leg")),
-        # The Frenet-Serret frame, for the replay's triad.
-        "frame": log(stack.GetOutputPort("R_WF")),
-    }
+    loggers = add_loggers(
+        builder,
+        {
+            "q": plant.get_state_output_port(robot.model_instance),
+            "f_contact": contact.get_output_port(),
+            "p_WE": measured["p_WT"],
+            **session_ports(stack, operator),
+        },
+    )
+    add_visualizer(builder, scene["scene_graph"], meshcat)
     diagram = builder.Build()
     return GrindingStation(
         diagram=diagram,
         plant=plant,
+        scene_graph=scene["scene_graph"],
         robot=robot,
         tool=tool,
         shoe=shoe,
@@ -527,6 +491,7 @@ def make_grinding_station(
         target=target,
         dmp=dmp,
         K_l=K_l,
+        ports=measured,
     )
 
 
@@ -659,20 +624,20 @@ def replay_policy(
     station = make_grinding_station(
         policy, scenario, shoe_variant=shoe_variant, with_operator=False
     )
-    run = start_run(station, operator_holds=False)
-    outcome = run_autonomously(run, 3.0 * policy.tau, chunk=0.05, settle_s=0.3)
-    logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
+    outcome, logs = replay_autonomously(
+        start_run(station, operator_holds=False),
+        3.0 * policy.tau,
+        chunk=0.05,
+        settle_s=0.3,
+    )
     metrics = force_along_path(logs, outcome["start"], outcome["end"], scenario)
     force = np.linalg.norm(logs["f_contact"].data(), axis=0)
-    duration = outcome["end"] - outcome["start"]
     metrics.update(
         {
             "max_force_N": float(force.max()),
             "tripped": outcome["tripped"],
             "stop_progress": outcome["stop_progress"],
-            "duration_s": duration,
-            "wall_s": outcome["wall"],
-            "realtime_factor": duration / outcome["wall"],
+            **outcome_timing(outcome),
         }
     )
     return metrics, logs
@@ -716,7 +681,7 @@ def run_panda_grinding(
     check_scenario_bounds(scenario, "panda-grinding")
     dmp = fit_policy(scenario)
     replay_logs = {}
-    metrics = {"scenario": _scenario_dict(scenario)}
+    metrics = {"scenario": scenario_dict(scenario)}
     metrics["nominal"] = {
         "force_N": scenario.nominal_force_N,
         "band_N": list(scenario.band_N),
@@ -734,93 +699,44 @@ def run_panda_grinding(
 
     station = make_grinding_station(dmp, scenario, shoe_variant="second")
     run = start_run(station, operator_holds=True)
-    stack = station.stack
     wall_start = time.perf_counter()
-    snapshots = [{"time": 0.0, "policy": dmp, "wall": 0.0}]
-    clock = {"pass_wall": time.perf_counter(), "velocity_started": None}
-
-    def pass_ended():
-        now = time.perf_counter()
-        snapshots.append(
-            {
-                "time": run.time,
-                "policy": stack.refined_policy(run.stack_context),
-                "wall": now - clock["pass_wall"],
-            }
-        )
-        clock["pass_wall"] = now
-
-    def velocity_pass():
-        stack.SetGain(run.stack_context, np.zeros(6))
-        station.controller.SetStiffness(run.controller_context, VELOCITY_PASS_GAINS)
-        clock["velocity_started"] = run.time
-        clock["pass_wall"] = time.perf_counter()
-
+    session = GuidedSession(run.simulator, station.stack, run.stack_context, dmp)
     watch = LegProgress(progress, station.operator.plan, scenario.operator.turn_pause)
-    run_pass_plan(
-        lambda dt: run.simulator.AdvanceTo(run.time + dt),
+    session.run(
         lambda: watch(run.time, run.leg()),
         station.pass_of_leg,
         keep_going=lambda: run.time < scenario.max_session_time,
-        on_pass_end=pass_ended,
-        on_velocity_pass=velocity_pass,
+        on_velocity_pass=lambda: station.controller.SetStiffness(
+            run.controller_context, VELOCITY_PASS_GAINS
+        ),
     )
-    velocity_started, pass_wall = clock["velocity_started"], clock["pass_wall"]
-    session_end = run.time
-    velocity_wall = time.perf_counter() - pass_wall
-    logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
-    refined = stack.refined_policy(run.stack_context)
+    snapshots, session_end, refined = session.snapshots, session.end, session.refined
+    logs = collect_logs(station.loggers, run.root)
     session_wall = time.perf_counter() - wall_start
 
     times = logs["progress"].sample_times()
     contact = np.linalg.norm(logs["f_contact"].data(), axis=0)
-    phases = {}
-    metrics["passes"] = []
-    previous = 0.0
-    for index, snapshot in enumerate(snapshots):
-        entry = policy_error(snapshot["policy"], station.target)
-        if index > 0:
-            duration = snapshot["time"] - previous
-            entry.update(
-                {
-                    "max_force_N": _window_max(
-                        times, contact, previous, snapshot["time"]
-                    ),
-                    "duration_s": duration,
-                    "realtime_factor": duration / snapshot["wall"],
-                }
-            )
-            phases[f"pass {index}"] = (previous, snapshot["time"])
-            previous = snapshot["time"]
-        metrics["passes"].append(entry)
-
-    final = refined
-    if velocity_started is not None:
-        final, velocity_metrics = speed_profile_from_logs(
-            refined, logs, velocity_started, scenario
-        )
-        duration = session_end - velocity_started
-        velocity_metrics.update(
-            {
-                "max_force_N": _window_max(
-                    times, contact, velocity_started, session_end
-                ),
-                "realtime_factor": duration / velocity_wall,
-            }
-        )
+    metrics["passes"] = pass_metrics(
+        snapshots, station.target, 0.0, force_window(times, contact)
+    )
+    phases = {
+        f"pass {index}": (snapshots[index - 1]["time"], snapshots[index]["time"])
+        for index in range(1, len(snapshots))
+    }
+    final, velocity_metrics = velocity_pass_metrics(
+        session, logs, scenario, times, contact
+    )
+    if velocity_metrics is not None:
         metrics["velocity_pass"] = velocity_metrics
-        phases["velocity"] = (velocity_started, session_end)
+        phases["velocity"] = (session.velocity_started, session_end)
 
     metrics["final_replay"], replay_logs["final_replay"] = replay_policy(
         final, scenario, "second"
     )
-    sim_time = session_end + sim_replays + metrics["final_replay"]["duration_s"]
-    wall = session_wall + wall_replays + metrics["final_replay"]["wall_s"]
-    metrics["simulation"] = {
-        "simulated_time_s": sim_time,
-        "wall_time_s": wall,
-        "realtime_factor": sim_time / wall,
-    }
+    metrics["simulation"] = simulation_metrics(
+        session_end + sim_replays + metrics["final_replay"]["duration_s"],
+        session_wall + wall_replays + metrics["final_replay"]["wall_s"],
+    )
     return PandaGrindingResult(
         metrics=metrics,
         initial_policy=dmp,
@@ -835,22 +751,16 @@ def run_panda_grinding(
     )
 
 
-def _window_max(times, values, start, end) -> float:
-    window = (times > start) & (times <= end)
-    return float(values[window].max()) if np.any(window) else 0.0
-
-
-def _scenario_dict(scenario: PandaGrindingScenario) -> dict:
-    return json.loads(json.dumps(dataclasses.asdict(scenario), default=str))
-
-
 def write_outputs(result: PandaGrindingResult, out) -> list[Path]:
     """metrics.json and the figures of a session under ``out``."""
-    out = Path(out)
-    written = [write_metrics(out / "metrics.json", result.metrics)]
-    written += plot_grinding_paths(result, out / "paths")
-    written += plot_force_along_path(result, out / "force_along_path")
-    return written
+    return write_session_outputs(
+        result.metrics,
+        out,
+        [
+            ("paths", lambda path: plot_grinding_paths(result, path)),
+            ("force_along_path", lambda path: plot_force_along_path(result, path)),
+        ],
+    )
 
 
 def plot_grinding_paths(result: PandaGrindingResult, path_without_suffix) -> list[Path]:

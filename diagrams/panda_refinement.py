@@ -38,7 +38,6 @@ Decisions, findings and the ``metrics.json`` keys: ``docs/experiments/panda-pih.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -47,24 +46,15 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.multibody.plant import (
-    AddMultibodyPlantSceneGraph,
-    MultibodyPlant,
-)
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import FixedOffsetFrame
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
 
-from kinrefine.diagrams.pass_plan import LegProgress, run_pass_plan
+from kinrefine.diagrams.pass_plan import LegProgress
 from kinrefine.diagrams.path_plots import (
     draw_bore_section,
     draw_policy_paths,
     pass_policies,
-)
-from kinrefine.diagrams.point_refinement import (
-    policy_error,
-    speed_profile_from_logs,
-    write_metrics,
 )
 from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.diagrams.scenario_files import (
@@ -74,9 +64,37 @@ from kinrefine.diagrams.scenario_files import (
     check_number,
     check_passes,
 )
-from kinrefine.diagrams.station_run import (
-    StationRun,
+from kinrefine.diagrams.session import (
+    GuidedSession,
+    attempt_metrics,
+    collect_logs,
+    force_window,
+    outcome_timing,
+    pass_metrics,
+    plot_session_signals,
+    replay_autonomously,
     run_autonomously,
+    scenario_dict,
+    simulation_metrics,
+    velocity_pass_metrics,
+    window_max,
+    write_session_outputs,
+)
+from kinrefine.diagrams.station import (
+    TIME_STEP,
+    Station,
+    StationRun,
+    add_drive,
+    add_hand,
+    add_loggers,
+    add_operator,
+    add_visualizer,
+    add_wrench_stack,
+    connect_by_name,
+    connect_drive,
+    connect_impedance_controller,
+    operator_legs,
+    session_ports,
     solve_start_ik,
     start_station,
 )
@@ -84,24 +102,14 @@ from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.models.environments import add_peg_hole
 from kinrefine.models.panda import add_panda
 from kinrefine.models.tools import add_tool
-from kinrefine.systems.autonomous_drive import AutonomousDrive
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.free_body_impedance import ImpedanceGains
-from kinrefine.systems.frenet_serret import frame_at_path_start
 from kinrefine.systems.fs_impedance import FsImpedanceController
 from kinrefine.systems.ft_sensor import FtSensorOptions, WristForceTorqueSensor
-from kinrefine.systems.human_operator import (
-    HumanOperator,
-    Leg,
-    OperatorParams,
-    TargetPath,
-)
+from kinrefine.systems.human_operator import Leg, OperatorParams, TargetPath
 from kinrefine.systems.phase_controller import PhaseControllerParams
-from kinrefine.systems.point_wrench_applier import PointWrenchApplier
-from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import REGRESSORS, RlsParams, displacement_gain
 
-TIME_STEP = 1e-3
 FS_MIN_SPEED = 0.01
 """Path speed at nu = 1 below which the Frenet-Serret frame holds [m/s]
 (as in :mod:`kinrefine.diagrams.point_refinement`)."""
@@ -336,41 +344,27 @@ def _legs(scenario: PandaPihScenario):
                 )
             )
             pass_of_leg.append(index)
+    velocity = None
     if scenario.velocity_profile:
         knots = [[float(a), float(b)] for a, b in scenario.velocity_profile]
         # Withdraw to the start first, inside the velocity pass (K_l = 0).
-        legs.append(Leg(to=0.0, speed=0.2, speed_profile=_guide_profile(scenario)))
-        pass_of_leg.append(-1)
-        legs.append(Leg(to=1.0, speed=knots[0][1], speed_profile=knots))
-        pass_of_leg.append(-1)
-    if not legs:
-        # An operator who never takes over (the replay station).
-        legs.append(Leg(to=1.0, speed=0.2))
-        pass_of_leg.append(-1)
-    return legs, pass_of_leg
+        velocity = (
+            Leg(to=0.0, speed=0.2, speed_profile=_guide_profile(scenario)),
+            Leg(to=1.0, speed=knots[0][1], speed_profile=knots),
+        )
+    return operator_legs(legs, pass_of_leg, velocity)
 
 
-@dataclass
-class PandaStation:
-    """The built diagram and handles to its systems, frames and loggers."""
+@dataclass(kw_only=True)
+class PandaStation(Station):
+    """The peg-in-hole :class:`~kinrefine.diagrams.station.Station`: also the
+    peg ``tool``, the nominal tool-centre point ``frame_E``, the hole's
+    entry X_WH and the actual tip in E, X_EP."""
 
-    diagram: object
-    plant: MultibodyPlant
-    robot: object
     tool: object
     frame_E: object
-    controller: object
-    stack: RefinementStack
-    operator: HumanOperator
-    drive: AutonomousDrive
-    sensor: WristForceTorqueSensor
-    loggers: dict
-    pass_of_leg: list
-    target: TargetPath
     X_WH: RigidTransform
     X_EP: RigidTransform
-    dmp: CartesianDmp
-    K_l: np.ndarray
 
 
 def add_pih_scene(
@@ -418,7 +412,11 @@ def add_pih_scene(
 
 
 def make_panda_station(
-    dmp: CartesianDmp, scenario: PandaPihScenario, *, hole_for: CartesianDmp = None
+    dmp: CartesianDmp,
+    scenario: PandaPihScenario,
+    *,
+    hole_for: CartesianDmp = None,
+    meshcat=None,
 ) -> PandaStation:
     """Build the Panda peg-in-hole station around ``dmp``.
 
@@ -427,6 +425,7 @@ def make_panda_station(
         scenario: the session's parameters.
         hole_for: the policy whose designed-grasp end defines the hole and
             the intended path (the original one; default ``dmp``).
+        meshcat: a Meshcat to draw the station in, or None.
     """
     original = dmp if hole_for is None else hole_for
     builder = DiagramBuilder()
@@ -446,104 +445,69 @@ def make_panda_station(
         FsImpedanceController(plant, robot.model_instance, frame_E, PANDA_PIH_GAINS)
     )
     K_l = displacement_gain(dmp.gains, scenario.learning_fraction)
-    stack = builder.AddSystem(
-        RefinementStack(
-            dmp,
-            phase_mode="wrench",
-            displacement=scenario.displacement,
-            rls_params=RlsParams(
-                K_l=tuple(K_l), gamma=scenario.gamma, regressor=scenario.regressor
-            ),
-            phase_params=scenario.phase_controller,
-            time_step=TIME_STEP,
-            min_speed=FS_MIN_SPEED,
-            initial_frame=frame_at_path_start(dmp, min_speed=FS_MIN_SPEED),
-        )
+    stack = add_wrench_stack(
+        builder,
+        dmp,
+        RlsParams(K_l=tuple(K_l), gamma=scenario.gamma, regressor=scenario.regressor),
+        displacement=scenario.displacement,
+        phase_params=scenario.phase_controller,
+        min_speed=FS_MIN_SPEED,
     )
     legs, pass_of_leg = _legs(scenario)
-    operator = builder.AddSystem(
-        HumanOperator(
-            target,
-            legs,
-            scenario.operator,
-            time_step=TIME_STEP,
-            feel_tangent=scenario.operator_feels_tangent,
-        )
+    operator = add_operator(
+        builder,
+        target,
+        legs,
+        scenario.operator,
+        feel_tangent=scenario.operator_feels_tangent,
     )
-    drive = builder.AddSystem(
-        AutonomousDrive(
-            scenario.phase_controller,
-            force_limit=scenario.force_limit_N,
-            time_step=TIME_STEP,
-        )
-    )
+    drive = add_drive(builder, scenario.phase_controller, scenario.force_limit_N)
     sensor = builder.AddSystem(
         WristForceTorqueSensor.ForTool(
             tool, FtSensorOptions(period=TIME_STEP, gravity_compensation=True)
         )
     )
     X_SE = X_FS.inverse() @ X_FE
-    applier = builder.AddSystem(
-        PointWrenchApplier(tool.body.index(), X_SE.translation())
-    )
+    add_hand(builder, plant, operator, tool.body, X_SE.translation())
 
     connect = builder.Connect
-    connect(
-        plant.get_state_output_port(robot.model_instance),
-        controller.get_estimated_state_input_port(),
-    )
-    connect(
-        controller.GetOutputPort("actuation"),
-        plant.get_actuation_input_port(robot.model_instance),
-    )
-    for name in ("p_WD", "quaternion_WD", "V_WD", "A_WD", "R_WF"):
-        connect(stack.GetOutputPort(name), controller.GetInputPort(name))
-    measured = {
-        "p_WT": controller.GetOutputPort("p_WE"),
-        "quaternion_WT": controller.GetOutputPort("quaternion_WE"),
-        "V_WT": controller.GetOutputPort("V_WE"),
-    }
-    for name, port in measured.items():
-        connect(port, operator.GetInputPort(name))
-        if stack.HasInputPort(name):
-            connect(port, stack.GetInputPort(name))
+    measured = connect_impedance_controller(builder, plant, robot, controller, stack)
+    connect_by_name(builder, operator, measured)
+    connect_by_name(builder, stack, measured)
     connect(stack.GetOutputPort("progress"), operator.GetInputPort("progress"))
     if scenario.operator_feels_tangent:
         connect(stack.GetOutputPort("t_p"), operator.GetInputPort("t_p"))
-    connect(operator.GetOutputPort("wrench_T"), drive.GetInputPort("wrench_T"))
-    connect(measured["quaternion_WT"], drive.GetInputPort("quaternion_WT"))
-    connect(stack.GetOutputPort("t_p"), drive.GetInputPort("t_p"))
-    connect(sensor.GetOutputPort("F_S"), drive.GetInputPort("F_S"))
-    connect(drive.GetOutputPort("F_T"), stack.GetInputPort("F_T"))
+    connect_drive(
+        builder,
+        drive,
+        stack,
+        wrench_T=operator.GetOutputPort("wrench_T"),
+        quaternion_WT=measured["quaternion_WT"],
+        F_S=sensor.GetOutputPort("F_S"),
+    )
     connect(
         plant.get_reaction_forces_output_port(),
         sensor.GetInputPort("reaction_forces"),
     )
     connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
-    connect(operator.GetOutputPort("wrench_W"), applier.get_input_port())
-    connect(applier.get_output_port(), plant.get_applied_spatial_force_input_port())
 
-    def log(port):
-        return LogVectorOutput(port, builder, publish_period=TIME_STEP)
-
-    loggers = {
-        "q": log(plant.get_state_output_port(robot.model_instance)),
-        "F_S": log(sensor.GetOutputPort("F_S")),
-        "hand": log(operator.GetOutputPort("wrench_W")),
-        "nu": log(stack.GetOutputPort("nu")),
-        "progress": log(stack.GetOutputPort("progress")),
-        "cdmp": log(stack.GetOutputPort("cdmp_state")),
-        "leg": log(operator.GetOutputPort("leg")),
-        "d": log(stack.GetOutputPort("d")),
-        "t_p": log(stack.GetOutputPort("t_p")),
-        "p_WE": log(controller.GetOutputPort("p_WE")),
-        # The Frenet-Serret frame, for the replay's triad.
-        "frame": log(stack.GetOutputPort("R_WF")),
-    }
+    loggers = add_loggers(
+        builder,
+        {
+            "q": plant.get_state_output_port(robot.model_instance),
+            "F_S": sensor.GetOutputPort("F_S"),
+            **session_ports(stack, operator),
+            "d": stack.GetOutputPort("d"),
+            "t_p": stack.GetOutputPort("t_p"),
+            "p_WE": controller.GetOutputPort("p_WE"),
+        },
+    )
+    add_visualizer(builder, scene["scene_graph"], meshcat)
     diagram = builder.Build()
     return PandaStation(
         diagram=diagram,
         plant=plant,
+        scene_graph=scene["scene_graph"],
         robot=robot,
         tool=tool,
         frame_E=frame_E,
@@ -559,6 +523,7 @@ def make_panda_station(
         X_EP=X_EP,
         dmp=dmp,
         K_l=K_l,
+        ports=measured,
     )
 
 
@@ -622,11 +587,11 @@ def run_panda_pih(
         run, 1.5 * dmp.tau, chunk=0.02, settle_s=AUTONOMOUS_SETTLE_S
     )
     phases = {"attempt": (attempt["start"], attempt["end"])}
-    snapshots = [{"time": run.time, "policy": dmp, "wall": 0.0}]
 
     # The refinement starts by itself: the operator takes hold where the
     # robot stopped, and the learner gets its gain back.
     stack, operator = station.stack, station.operator
+    session = GuidedSession(run.simulator, stack, run.stack_context, dmp)
     stack.SetGain(run.stack_context, station.K_l)
     operator.TakeHold(run.operator_context, run.progress())
     watch = LegProgress(
@@ -637,112 +602,58 @@ def run_panda_pih(
         start_time=run.time,
     )
     session_end = attempt["end"] + scenario.max_session_time
-    clock = {"pass_wall": time.perf_counter(), "velocity_started": None}
-
-    def pass_ended():
-        now = time.perf_counter()
-        snapshots.append(
-            {
-                "time": run.time,
-                "policy": stack.refined_policy(run.stack_context),
-                "wall": now - clock["pass_wall"],
-            }
-        )
-        clock["pass_wall"] = now
-
-    def velocity_pass():
-        # K_l = 0 from the withdrawal on; the normal plane stiffens only on
-        # the forward leg, in free space (module docstring, "Velocity pass").
-        stack.SetGain(run.stack_context, np.zeros(6))
-        clock["velocity_started"] = run.time
-        clock["pass_wall"] = time.perf_counter()
-
     forward_leg = len(station.pass_of_leg) - 1
+    stiffened = False
 
     def advance(dt):
+        # K_l = 0 from the withdrawal on; the normal plane stiffens only on
+        # the forward leg, in free space (module docstring, "Velocity pass").
+        nonlocal stiffened
         run.simulator.AdvanceTo(run.time + dt)
         if (
-            clock["velocity_started"] is not None
-            and not clock["stiffened"]
+            session.velocity_started is not None
+            and not stiffened
             and run.leg() == forward_leg
         ):
             station.controller.SetStiffness(run.controller_context, VELOCITY_PASS_GAINS)
-            clock["stiffened"] = True
+            stiffened = True
 
-    clock["stiffened"] = False
-    run_pass_plan(
-        advance,
+    session.run(
         lambda: watch(run.time, run.leg()),
         station.pass_of_leg,
         keep_going=lambda: run.time < session_end,
-        on_pass_end=pass_ended,
-        on_velocity_pass=velocity_pass,
+        advance=advance,
     )
-    velocity_started, pass_wall = clock["velocity_started"], clock["pass_wall"]
-    session_end = run.time
-    velocity_wall = time.perf_counter() - pass_wall
-    logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
-    refined = stack.refined_policy(run.stack_context)
+    snapshots, session_end = session.snapshots, session.end
+    logs = collect_logs(station.loggers, run.root)
+    refined = session.refined
     session_wall = time.perf_counter() - wall_start
-
-    final = refined
-    velocity_metrics = None
-    if velocity_started is not None:
-        final, velocity_metrics = speed_profile_from_logs(
-            refined, logs, velocity_started, scenario
-        )
-        phases["velocity"] = (velocity_started, session_end)
 
     kinematics = _Kinematics(station)
     contact = kinematics.contact_force(logs)
     times = logs["nu"].sample_times()
-    metrics = {"scenario": _scenario_dict(scenario)}
-    metrics["initial_attempt"] = {
-        "tripped": attempt["tripped"],
-        "stop_progress": attempt["stop_progress"],
-        "depth_m": kinematics.depth_at(logs, attempt["end"]),
-        "max_force_N": _window_max(times, contact, *phases["attempt"]),
-        "duration_s": attempt["end"] - attempt["start"],
-        "realtime_factor": (attempt["end"] - attempt["start"]) / attempt["wall"],
-    }
-    metrics["passes"] = []
-    previous = attempt["end"]
-    for index, snapshot in enumerate(snapshots):
-        entry = policy_error(snapshot["policy"], station.target)
-        if index > 0:
-            duration = snapshot["time"] - previous
-            entry.update(
-                {
-                    "max_force_N": _window_max(
-                        times, contact, previous, snapshot["time"]
-                    ),
-                    "duration_s": duration,
-                    "realtime_factor": duration / snapshot["wall"],
-                }
-            )
-            previous = snapshot["time"]
-        metrics["passes"].append(entry)
+    final, velocity_metrics = velocity_pass_metrics(
+        session, logs, scenario, times, contact
+    )
     if velocity_metrics is not None:
-        duration = session_end - velocity_started
-        velocity_metrics.update(
-            {
-                "max_force_N": _window_max(
-                    times, contact, velocity_started, session_end
-                ),
-                "realtime_factor": duration / velocity_wall,
-            }
-        )
+        phases["velocity"] = (session.velocity_started, session_end)
+    metrics = {"scenario": scenario_dict(scenario)}
+    metrics["initial_attempt"] = attempt_metrics(
+        attempt,
+        depth_m=kinematics.depth_at(logs, attempt["end"]),
+        max_force_N=window_max(times, contact, *phases["attempt"]),
+    )
+    metrics["passes"] = pass_metrics(
+        snapshots, station.target, attempt["end"], force_window(times, contact)
+    )
+    if velocity_metrics is not None:
         metrics["velocity_pass"] = velocity_metrics
 
     replay, replay_logs, replay_contact = replay_policy(final, scenario, hole_for=dmp)
     metrics["final_replay"] = replay
-    sim_time = session_end + replay["duration_s"]
-    wall = session_wall + replay["wall_s"]
-    metrics["simulation"] = {
-        "simulated_time_s": sim_time,
-        "wall_time_s": wall,
-        "realtime_factor": sim_time / wall,
-    }
+    metrics["simulation"] = simulation_metrics(
+        session_end + replay["duration_s"], session_wall + replay["wall_s"]
+    )
     return PandaPihResult(
         metrics=metrics,
         initial_policy=dmp,
@@ -772,24 +683,21 @@ def replay_policy(
     """
     quiet = dataclasses.replace(scenario, passes=[], velocity_profile=[])
     station = make_panda_station(policy, quiet, hole_for=hole_for)
-    run = start_run(station)
-    outcome = run_autonomously(
-        run, 3.0 * policy.tau, chunk=0.02, settle_s=AUTONOMOUS_SETTLE_S
+    outcome, logs = replay_autonomously(
+        start_run(station), 3.0 * policy.tau, chunk=0.02, settle_s=AUTONOMOUS_SETTLE_S
     )
-    logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
     kinematics = _Kinematics(station)
     contact = kinematics.contact_force(logs)
     times = logs["nu"].sample_times()
     p_HP = kinematics.tip_in_hole_at(logs, outcome["end"])
     depth = float(-p_HP[2])
-    max_force = _window_max(times, contact, outcome["start"], outcome["end"])
+    max_force = window_max(times, contact, outcome["start"], outcome["end"])
     required_depth = scenario.insertion_depth_m - scenario.depth_tolerance_m
     success = (
         not outcome["tripped"]
         and depth >= required_depth
         and max_force < scenario.force_limit_N
     )
-    duration = outcome["end"] - outcome["start"]
     return (
         {
             "depth_m": depth,
@@ -799,9 +707,7 @@ def replay_policy(
             "force_limit_N": scenario.force_limit_N,
             "tripped": outcome["tripped"],
             "success": bool(success),
-            "duration_s": duration,
-            "wall_s": outcome["wall"],
-            "realtime_factor": duration / outcome["wall"],
+            **outcome_timing(outcome),
         },
         logs,
         contact,
@@ -854,22 +760,16 @@ class _Kinematics:
         return float(-self.tip_in_hole_at(logs, when)[2])
 
 
-def _window_max(times, values, start, end) -> float:
-    window = (times > start) & (times <= end)
-    return float(values[window].max()) if np.any(window) else 0.0
-
-
-def _scenario_dict(scenario: PandaPihScenario) -> dict:
-    return json.loads(json.dumps(dataclasses.asdict(scenario), default=str))
-
-
 def write_outputs(result: PandaPihResult, out) -> list[Path]:
     """metrics.json and the figures of a session under ``out``."""
-    out = Path(out)
-    written = [write_metrics(out / "metrics.json", result.metrics)]
-    written += plot_panda_paths(result, out / "paths")
-    written += plot_panda_signals(result, out / "signals")
-    return written
+    return write_session_outputs(
+        result.metrics,
+        out,
+        [
+            ("paths", lambda path: plot_panda_paths(result, path)),
+            ("signals", lambda path: plot_panda_signals(result, path)),
+        ],
+    )
 
 
 def plot_panda_paths(result: PandaPihResult, path_without_suffix) -> list[Path]:
@@ -907,42 +807,17 @@ def plot_panda_paths(result: PandaPihResult, path_without_suffix) -> list[Path]:
 
 def plot_panda_signals(result: PandaPihResult, path_without_suffix) -> list[Path]:
     """Contact force, nu and progress over the session and the replay."""
-    # Lazy: matplotlib (under the style) takes longer to import than the
-    # scenario itself, and only the figures need it.
-    import matplotlib.pyplot as plt
-
-    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
-
-    limit = result.metrics["scenario"]["force_limit_N"]
-    with paper_style():
-        figure, axes = plt.subplots(
-            2,
-            2,
-            figsize=(DOUBLE_COLUMN_WIDTH, 3.6),
-            sharex="col",
-            width_ratios=(3.0, 1.0),
-            layout="constrained",
-        )
-        for column, (name, logs) in enumerate(
-            (("session", result.logs), ("final replay", result.replay_logs))
-        ):
-            t = logs["nu"].sample_times()
-            force = result.forces[name]
-            ax_f, ax_nu = axes[0, column], axes[1, column]
-            ax_f.plot(t, force, color="C1", label="contact |f|")
-            ax_f.axhline(limit, color="k", ls=":", lw=0.8, label="limit")
-            ax_f.set_title(name)
-            ax_nu.plot(t, logs["nu"].data()[0], label="nu")
-            ax_nu.plot(t, logs["progress"].data()[0], label="progress")
-            ax_nu.set_xlabel("time [s]")
-            for snapshot in result.snapshots[1:] if column == 0 else []:
-                for ax in (ax_f, ax_nu):
-                    ax.axvline(snapshot["time"], color="0.5", lw=0.8, ls=":")
-        axes[0, 0].set_ylabel("force [N]")
-        axes[1, 0].set_ylabel("[-]")
-        axes[0, 0].legend(loc="upper right")
-        axes[1, 0].legend(loc="upper right")
-        return save_figure(figure, path_without_suffix)
+    return plot_session_signals(
+        [
+            ("session", result.logs, result.forces["session"]),
+            ("final replay", result.replay_logs, result.forces["final replay"]),
+        ],
+        result.metrics["scenario"]["force_limit_N"],
+        path_without_suffix,
+        force_ylabel="force [N]",
+        force_label="contact |f|",
+        pass_times=[snapshot["time"] for snapshot in result.snapshots[1:]],
+    )
 
 
 __all__ = [

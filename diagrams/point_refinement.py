@@ -40,30 +40,39 @@ Variants (Section III; docs/method.md):
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
 
-from kinrefine.diagrams.metrics import forward_reverse_consistency, nearest
+from kinrefine.diagrams.metrics import forward_reverse_consistency
 from kinrefine.diagrams.pass_plan import (
     LegProgress,
     expected_plan_durations,
-    run_pass_plan,
 )
 from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
+from kinrefine.diagrams.session import (
+    GuidedSession,
+    collect_logs,
+    pass_metrics,
+    policy_error,
+    scenario_dict,
+    simulation_metrics,
+    speed_profile_from_logs,
+)
+from kinrefine.diagrams.station import (
+    TIME_STEP,
+    add_loggers,
+    add_operator,
+    connect_by_name,
+)
 from kinrefine.models.demonstrations import peg_in_hole_approach
-from kinrefine.models.files import atomic_write_text
-from kinrefine.models.quaternions import rotation_angle_between
 from kinrefine.systems.batch_regression import batch_refinement
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.cdmp_system import BidirectionalCdmp
@@ -88,7 +97,6 @@ from kinrefine.systems.rls_learner import (
     wrench_gain,
 )
 
-TIME_STEP = 1e-3
 FS_MIN_SPEED = 0.01
 """Path speed at nu = 1 below which the Frenet-Serret frame holds [m/s]."""
 
@@ -474,15 +482,6 @@ _DESIRED_MOTION = ("progress", "p_WD", "quaternion_WD", "V_WD", "A_WD", "directi
 """The CDMP outputs that the impedance, the operator and the logs read."""
 
 
-def _connect_by_name(builder, system, sources):
-    """Connect every input port of ``system`` to the source of the same name."""
-    for i in range(system.num_input_ports()):
-        port = system.get_input_port(i)
-        name = port.get_name()
-        if name in sources:
-            builder.Connect(sources[name], port)
-
-
 @dataclass
 class PointDiagram:
     """The built diagram and handles to its systems and loggers."""
@@ -547,14 +546,8 @@ def make_point_diagram(
     )
     target, _ = target_path_for(dmp, scenario)
     legs, pass_of_leg = _legs(scenario)
-    operator = builder.AddSystem(
-        HumanOperator(
-            target,
-            legs,
-            scenario.operator,
-            time_step=TIME_STEP,
-            feel_tangent=scenario.feels_tangent(),
-        )
+    operator = add_operator(
+        builder, target, legs, scenario.operator, feel_tangent=scenario.feels_tangent()
     )
     if scenario.variant == "b":
         K_l = wrench_gain(
@@ -632,30 +625,25 @@ def make_point_diagram(
         {name: system.GetOutputPort(name) for name, system in outputs.items()}
     )
     for system in (impedance, operator, *computing):
-        _connect_by_name(builder, system, sources)
+        connect_by_name(builder, system, sources)
     builder.Connect(impedance.GetOutputPort("wrench_W"), applier.get_input_port(0))
     builder.Connect(operator.GetOutputPort("wrench_W"), applier.get_input_port(1))
     builder.Connect(
         applier.get_output_port(), plant.get_applied_spatial_force_input_port()
     )
 
-    loggers = {
-        "cdmp": LogVectorOutput(state_port, builder, publish_period=TIME_STEP),
-        "tool": LogVectorOutput(
-            plant.get_state_output_port(), builder, publish_period=TIME_STEP
-        ),
-        "hand": LogVectorOutput(
-            operator.GetOutputPort("wrench_W"), builder, publish_period=TIME_STEP
-        ),
-        "leg": LogVectorOutput(
-            operator.GetOutputPort("leg"), builder, publish_period=TIME_STEP
-        ),
-        "nu": LogVectorOutput(sources["nu"], builder, publish_period=TIME_STEP),
-        "progress": LogVectorOutput(
-            sources["progress"], builder, publish_period=TIME_STEP
-        ),
-        "frame": LogVectorOutput(sources["R_WF"], builder, publish_period=TIME_STEP),
-    }
+    loggers = add_loggers(
+        builder,
+        {
+            "cdmp": state_port,
+            "tool": plant.get_state_output_port(),
+            "hand": operator.GetOutputPort("wrench_W"),
+            "leg": operator.GetOutputPort("leg"),
+            "nu": sources["nu"],
+            "progress": sources["progress"],
+            "frame": sources["R_WF"],
+        },
+    )
     diagram = builder.Build()
     return PointDiagram(
         diagram=diagram,
@@ -670,24 +658,6 @@ def make_point_diagram(
         target=target,
         dmp=dmp,
     )
-
-
-def policy_error(dmp: CartesianDmp, target: TargetPath) -> dict:
-    """Distance of a policy's path (forward, nu = 1) to the target path."""
-    rollout = dmp.rollout(TIME_STEP, 1.0, duration=1.2 * dmp.tau)
-    distance, index = nearest(rollout.p, target.p)
-    angle = rotation_angle_between(rollout.q, target.q[index])
-    end_p, end_q = target.pose(1.0)
-    return {
-        "position_rms_m": float(np.sqrt(np.mean(distance**2))),
-        "position_max_m": float(distance.max()),
-        "orientation_rms_rad": float(np.sqrt(np.mean(angle**2))),
-        "orientation_max_rad": float(angle.max()),
-        "end_position_error_m": float(np.linalg.norm(rollout.p[-1] - end_p)),
-        "end_orientation_error_rad": float(
-            rotation_angle_between(rollout.q[-1:], np.asarray(end_q)[None])[0]
-        ),
-    }
 
 
 @dataclass
@@ -732,75 +702,52 @@ def run_point_refinement(
     impedance_context = handles.impedance.GetMyMutableContextFromRoot(root)
     K_l = handles.learner.GetGain(learner_context)
 
-    snapshots = [{"time": 0.0, "policy": dmp}]
     wall_start = time.perf_counter()
+    session = GuidedSession(simulator, handles.learner, learner_context, dmp)
     leg_progress = LegProgress(
         progress, handles.operator.plan, scenario.operator.turn_pause
     )
-    watch = {"velocity_pass_started": None}
-
-    def now():
-        return simulator.get_context().get_time()
 
     def current_leg():
         leg = int(handles.operator.GetOutputPort("leg").Eval(operator_context)[0])
-        return leg_progress(now(), leg)
+        return leg_progress(session.time, leg)
 
-    def pass_ended():
-        snapshots.append(
-            {"time": now(), "policy": handles.learner.refined_policy(learner_context)}
-        )
-
-    def velocity_pass():
-        # No learning, stiff normal plane (Section III).
-        handles.learner.SetGain(learner_context, np.zeros(6))
-        handles.impedance.SetStiffness(
-            impedance_context, velocity_pass_gains(scenario.impedance_gains())
-        )
-        watch["velocity_pass_started"] = now()
-
-    run_pass_plan(
-        lambda dt: simulator.AdvanceTo(now() + dt),
+    session.run(
         current_leg,
         handles.pass_of_leg,
-        keep_going=lambda: now() < max_time,
-        on_pass_end=pass_ended,
-        on_velocity_pass=velocity_pass,
+        keep_going=lambda: session.time < max_time,
+        # The stiff normal plane of the velocity pass (Section III).
+        on_velocity_pass=lambda: handles.impedance.SetStiffness(
+            impedance_context, velocity_pass_gains(scenario.impedance_gains())
+        ),
     )
-    velocity_pass_started = watch["velocity_pass_started"]
-    sim_time = simulator.get_context().get_time()
+    snapshots, sim_time = session.snapshots, session.end
     wall = time.perf_counter() - wall_start
     handles.learner.SetGain(learner_context, K_l)
 
-    logs = {
-        name: logger.FindLog(simulator.get_context())
-        for name, logger in handles.loggers.items()
-    }
-    refined = handles.learner.refined_policy(learner_context)
-    metrics = {"scenario": _scenario_dict(scenario), "passes": []}
+    logs = collect_logs(handles.loggers, root)
+    refined = session.refined
     times = logs["leg"].sample_times()
     effort = np.linalg.norm(logs["hand"].data()[3:6], axis=0)
     cdmp_states = logs["cdmp"].data()
-    previous_time = 0.0
-    for index, snapshot in enumerate(snapshots):
-        entry = policy_error(snapshot["policy"], handles.target)
-        if index > 0:
-            window = (times > previous_time) & (times <= snapshot["time"])
-            direction = cdmp_states[14, window]
-            entry.update(
-                {
-                    "operator_effort_mean_N": float(effort[window].mean()),
-                    "duration_s": float(snapshot["time"] - previous_time),
-                    "direction_changes": int(np.count_nonzero(np.diff(direction))),
-                }
-            )
-            previous_time = snapshot["time"]
-        metrics["passes"].append(entry)
 
+    def between(index, previous, snapshot):
+        window = (times > previous) & (times <= snapshot["time"])
+        direction = cdmp_states[14, window]
+        return {
+            "operator_effort_mean_N": float(effort[window].mean()),
+            "duration_s": float(snapshot["time"] - previous),
+            "direction_changes": int(np.count_nonzero(np.diff(direction))),
+        }
+
+    metrics = {
+        "scenario": scenario_dict(scenario),
+        "passes": pass_metrics(snapshots, handles.target, 0.0, between),
+    }
     final = refined
-    if velocity_pass_started is not None:
+    if session.velocity_started is not None:
         final, velocity_metrics = speed_profile_from_logs(
-            refined, logs, velocity_pass_started, scenario
+            refined, logs, session.velocity_started, scenario
         )
         metrics["velocity_pass"] = velocity_metrics
     consistency = forward_reverse_consistency(final)
@@ -808,11 +755,7 @@ def run_point_refinement(
         "position_max_m": consistency.position_max,
         "orientation_max_rad": consistency.orientation_max,
     }
-    metrics["simulation"] = {
-        "simulated_time_s": sim_time,
-        "wall_time_s": wall,
-        "realtime_factor": sim_time / wall,
-    }
+    metrics["simulation"] = simulation_metrics(sim_time, wall)
     return PointResult(
         metrics=metrics,
         initial_policy=dmp,
@@ -886,39 +829,6 @@ def point_batch_baselines(result) -> dict:
     return batch
 
 
-def speed_profile_from_logs(refined, logs, started, scenario):
-    """Eq (11) from the velocity pass: regress w_nu, replay, compare."""
-    times = logs["nu"].sample_times()
-    window = times >= started
-    nu = logs["nu"].data()[0, window]
-    progress = logs["progress"].data()[0, window]
-    direction = logs["cdmp"].data()[14, window]
-    forward = direction > 0
-    final = refined.with_speed_profile(progress[forward], nu[forward])
-    knots = np.asarray(scenario.velocity_profile, dtype=float)
-    grid = np.linspace(0.1, 0.9, 81)
-    # The operator's speed in progress per second, as a scaling of the
-    # demonstrated speed: nu = speed * tau.
-    target_nu = np.interp(grid, knots[:, 0], knots[:, 1]) * refined.tau
-    replay = final.rollout(TIME_STEP, 1.0, duration=3.0 * refined.tau)
-    replay_nu = np.interp(grid, replay.progress, _replayed_scaling(replay, refined))
-    relative = (replay_nu - target_nu) / target_nu
-    arrived = np.flatnonzero(replay.progress >= 0.999)
-    return final, {
-        "speed_profile_rms_relative_error": float(np.sqrt(np.mean(relative**2))),
-        "duration_s": float(times[-1] - started),
-        # Time the replay takes to 99.9 % of the path; None if it does not
-        # get there within 3 tau (a profile that stalls the policy).
-        "replay_duration_s": float(replay.t[arrived[0]]) if arrived.size else None,
-    }
-
-
-def _replayed_scaling(replay, refined):
-    """The speed of a replay relative to the demonstrated speed: d progress/dt * tau."""
-    rate = np.gradient(replay.progress, replay.t)
-    return rate * refined.tau
-
-
 def place_tool_at_start(handles: PointDiagram, dmp: CartesianDmp, root) -> None:
     """Put the free tool of ``handles`` at the pose the policy starts from,
     in the diagram's root context ``root``."""
@@ -937,15 +847,6 @@ def _rigid_transform(q, p):
     return RigidTransform(Quaternion(np.asarray(q) / np.linalg.norm(q)), np.asarray(p))
 
 
-def _scenario_dict(scenario: PointScenario) -> dict:
-    data = asdict(scenario)
-    return json.loads(json.dumps(data, default=str))
-
-
-def write_metrics(path, metrics: dict) -> Path:
-    return atomic_write_text(path, json.dumps(metrics, indent=2) + "\n")
-
-
 __all__ = [
     "VARIANTS",
     "PointDiagram",
@@ -955,7 +856,5 @@ __all__ = [
     "make_point_diagram",
     "point_batch_baselines",
     "run_point_refinement",
-    "speed_profile_from_logs",
     "target_path_for",
-    "write_metrics",
 ]

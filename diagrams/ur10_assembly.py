@@ -24,7 +24,6 @@ Status, decisions and findings (with their commands):
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -41,7 +40,7 @@ from pydrake.geometry import (
     InMemoryMesh,
 )
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import (
     FixedOffsetFrame,
     PrismaticJoint,
@@ -51,15 +50,13 @@ from pydrake.multibody.tree import (
     SpatialInertia,
 )
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
 
-from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes, run_pass_plan
+from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes
 from kinrefine.diagrams.path_plots import (
     draw_bore_section,
     draw_policy_paths,
     pass_policies,
 )
-from kinrefine.diagrams.point_refinement import policy_error, write_metrics
 from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.diagrams.scenario_files import (
     check_integer,
@@ -67,9 +64,34 @@ from kinrefine.diagrams.scenario_files import (
     check_passes,
     check_vector,
 )
-from kinrefine.diagrams.station_run import (
-    StationRun,
+from kinrefine.diagrams.session import (
+    GuidedSession,
+    attempt_metrics,
+    collect_logs,
+    force_window,
+    outcome_timing,
+    pass_metrics,
+    plot_session_signals,
+    replay_autonomously,
     run_autonomously,
+    scenario_dict,
+    simulation_metrics,
+    write_session_outputs,
+)
+from kinrefine.diagrams.station import (
+    TIME_STEP,
+    Station,
+    StationRun,
+    add_drive,
+    add_hand,
+    add_loggers,
+    add_operator,
+    add_visualizer,
+    add_wrench_stack,
+    connect_by_name,
+    connect_drive,
+    operator_legs,
+    session_ports,
     solve_start_ik,
     start_station,
 )
@@ -83,18 +105,12 @@ from kinrefine.models.environments import (
 )
 from kinrefine.models.tools import add_tool
 from kinrefine.models.ur10 import add_ur10
-from kinrefine.systems.autonomous_drive import AutonomousDrive
 from kinrefine.systems.cdmp import CartesianDmp
-from kinrefine.systems.frenet_serret import frame_at_path_start
 from kinrefine.systems.human_operator import (
-    HumanOperator,
-    Leg,
     OperatorParams,
     TargetPath,
 )
 from kinrefine.systems.phase_controller import PhaseControllerParams
-from kinrefine.systems.point_wrench_applier import PointWrenchApplier
-from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import RlsParams, wrench_gain
 from kinrefine.systems.stiff_arm import StiffArmParams, make_stiff_arm, tcp_compliance
 from kinrefine.systems.tcp_signals import (
@@ -103,7 +119,6 @@ from kinrefine.systems.tcp_signals import (
     TcpVelocity,
 )
 
-TIME_STEP = 1e-3
 FS_MIN_SPEED = 0.01
 """Path speed at nu = 1 below which the Frenet-Serret frame holds [m/s]
 (as in :mod:`kinrefine.diagrams.point_refinement`)."""
@@ -311,12 +326,8 @@ def intended_path(dmp: CartesianDmp, scenario: Ur10AssemblyScenario) -> TargetPa
 
 
 def _legs(scenario: Ur10AssemblyScenario):
-    legs, pass_of_leg = legs_of_passes(scenario.passes)
-    if not legs:
-        # An operator who never takes hold (the replay station).
-        legs.append(Leg(to=1.0, speed=0.2))
-        pass_of_leg.append(-1)
-    return legs, pass_of_leg
+    # No passes: an operator who never takes hold (the replay station).
+    return operator_legs(*legs_of_passes(scenario.passes))
 
 
 def learning_gain(
@@ -353,27 +364,20 @@ def scheduled_gain(K_free, K_contact, progress, nu, scenario) -> np.ndarray:
     return K_contact * (scale if scenario.contact_gain_follows_nu else 1.0)
 
 
-@dataclass
-class Ur10Station:
-    """The built diagram and handles to its systems and loggers."""
+@dataclass(kw_only=True)
+class Ur10Station(Station):
+    """The assembly :class:`~kinrefine.diagrams.station.Station`: also the
+    peg ``tool``, the stiff ``arm``
+    (:func:`~kinrefine.systems.stiff_arm.make_stiff_arm`, its own
+    controller), the ``housing``, the part's collision geometry, the
+    compliant wrist (or None) and the housing's pose X_WH."""
 
-    diagram: object
-    plant: MultibodyPlant
-    robot: object
     tool: object
     arm: object
     housing: Bore
     part_geometry_id: object
     compliant: CompliantPart | None
-    stack: RefinementStack
-    operator: HumanOperator
-    drive: AutonomousDrive
-    loggers: dict
-    pass_of_leg: list
-    target: TargetPath
     X_WH: RigidTransform
-    dmp: CartesianDmp
-    K_l: np.ndarray
 
 
 PART_SIDES = 48
@@ -625,6 +629,7 @@ def make_ur10_station(
     *,
     K_l=None,
     target_for: CartesianDmp | None = None,
+    meshcat=None,
 ) -> Ur10Station:
     """Build the UR10 assembly station around ``dmp``.
 
@@ -634,6 +639,7 @@ def make_ur10_station(
         K_l: the learner's gain (6,); default :func:`learning_gain`.
         target_for: the policy the intended path is made from (the
             original one; default ``dmp``).
+        meshcat: a Meshcat to draw the station in, or None.
     """
     original = dmp if target_for is None else target_for
     builder = DiagramBuilder()
@@ -647,36 +653,22 @@ def make_ur10_station(
     )
     target = intended_path(original, scenario)
     K_l = learning_gain(dmp, scenario) if K_l is None else np.asarray(K_l, float)
-    stack = builder.AddSystem(
-        RefinementStack(
-            dmp,
-            phase_mode="wrench",
-            displacement="d_prime",
-            rls_params=RlsParams(K_l=tuple(K_l)),
-            phase_params=scenario.phase_controller,
-            time_step=TIME_STEP,
-            min_speed=FS_MIN_SPEED,
-            initial_frame=frame_at_path_start(dmp, min_speed=FS_MIN_SPEED),
-        )
+    stack = add_wrench_stack(
+        builder,
+        dmp,
+        RlsParams(K_l=tuple(K_l)),
+        displacement="d_prime",
+        phase_params=scenario.phase_controller,
+        min_speed=FS_MIN_SPEED,
     )
     legs, pass_of_leg = _legs(scenario)
-    operator = builder.AddSystem(
-        HumanOperator(target, legs, scenario.operator, time_step=TIME_STEP)
-    )
-    drive = builder.AddSystem(
-        AutonomousDrive(
-            scenario.phase_controller,
-            force_limit=scenario.force_limit_N,
-            time_step=TIME_STEP,
-        )
-    )
+    operator = add_operator(builder, target, legs, scenario.operator)
+    drive = add_drive(builder, scenario.phase_controller, scenario.force_limit_N)
     X_SE = tool.frame_E.GetFixedPoseInBodyFrame()
     at_tcp = builder.AddSystem(SensorWrenchAtTcp(X_SE))
     velocity = builder.AddSystem(TcpVelocity(tool.body.index(), X_SE.translation()))
     contact = builder.AddSystem(ContactForceOnBody(scene["part_body"].index()))
-    applier = builder.AddSystem(
-        PointWrenchApplier(tool.body.index(), X_SE.translation())
-    )
+    add_hand(builder, plant, operator, tool.body, X_SE.translation())
 
     connect = builder.Connect
     for name in ("p_WD", "quaternion_WD"):
@@ -691,49 +683,44 @@ def make_ur10_station(
         "quaternion_WT": arm.quaternion_WT_output(),
         "V_WT": velocity.GetOutputPort("V_WT"),
     }
-    for name, port in measured.items():
-        connect(port, operator.GetInputPort(name))
+    connect_by_name(builder, operator, measured)
     connect(measured["quaternion_WT"], stack.GetInputPort("quaternion_WT"))
     connect(stack.GetOutputPort("progress"), operator.GetInputPort("progress"))
     connect(arm.F_S_output(), at_tcp.GetInputPort("F_S"))
     # Variant (b): the stack reads the sensor (hand and contact), not the
     # hand; the drive adds its virtual push for autonomous execution.
-    connect(at_tcp.GetOutputPort("F_T"), drive.GetInputPort("wrench_T"))
-    connect(measured["quaternion_WT"], drive.GetInputPort("quaternion_WT"))
-    connect(stack.GetOutputPort("t_p"), drive.GetInputPort("t_p"))
-    connect(arm.F_S_output(), drive.GetInputPort("F_S"))
-    connect(drive.GetOutputPort("F_T"), stack.GetInputPort("F_T"))
-    connect(operator.GetOutputPort("wrench_W"), applier.get_input_port())
-    connect(applier.get_output_port(), plant.get_applied_spatial_force_input_port())
+    connect_drive(
+        builder,
+        drive,
+        stack,
+        wrench_T=at_tcp.GetOutputPort("F_T"),
+        quaternion_WT=measured["quaternion_WT"],
+        F_S=arm.F_S_output(),
+    )
     connect(
         plant.get_contact_results_output_port(),
         contact.GetInputPort("contact_results"),
     )
 
-    def log(port):
-        return LogVectorOutput(port, builder, publish_period=TIME_STEP)
-
-    loggers = {
-        "p_WT": log(measured["p_WT"]),
-        "quaternion_WT": log(measured["quaternion_WT"]),
-        "contact": log(contact.GetOutputPort("f_W")),
-        "F_T": log(at_tcp.GetOutputPort("F_T")),
-        "hand": log(operator.GetOutputPort("wrench_W")),
-        "nu": log(stack.GetOutputPort("nu")),
-        "progress": log(stack.GetOutputPort("progress")),
-        "cdmp": log(stack.GetOutputPort("cdmp_state")),
-        "leg": log(operator.GetOutputPort("leg")),
+    logged = {
+        "p_WT": measured["p_WT"],
+        "quaternion_WT": measured["quaternion_WT"],
+        "contact": contact.GetOutputPort("f_W"),
+        "F_T": at_tcp.GetOutputPort("F_T"),
+        **session_ports(stack, operator),
         # For the Meshcat replay (kinrefine.analysis.replay).
-        "q": log(plant.get_state_output_port(robot.model_instance)),
-        "frame": log(stack.GetOutputPort("R_WF")),
+        "q": plant.get_state_output_port(robot.model_instance),
     }
     if compliant is not None:
         # The device's deflection: x, y [m], rx, ry [rad], then velocities.
-        loggers["wrist"] = log(plant.get_state_output_port(tool.body.model_instance()))
+        logged["wrist"] = plant.get_state_output_port(tool.body.model_instance())
+    loggers = add_loggers(builder, logged)
+    add_visualizer(builder, scene["scene_graph"], meshcat)
     diagram = builder.Build()
     return Ur10Station(
         diagram=diagram,
         plant=plant,
+        scene_graph=scene["scene_graph"],
         robot=robot,
         tool=tool,
         arm=arm,
@@ -749,6 +736,7 @@ def make_ur10_station(
         X_WH=X_WH,
         dmp=dmp,
         K_l=np.asarray(K_l, float),
+        ports=measured,
     )
 
 
@@ -779,11 +767,11 @@ def start_run(station: Ur10Station) -> StationRun:
     return start_station(station, solve_start_configuration)
 
 
-def _run_autonomously(run: StationRun, max_time: float) -> dict:
-    # Half a second for the transformation system to settle onto the end
-    # pose (tau / 12.5 = 0.4 s); after a trip, 0.2 s for the stop to settle
-    # (the contact's push backs the policy off).
-    return run_autonomously(run, max_time, chunk=0.02, settle_s=0.5, after_trip_s=0.2)
+AUTONOMY = {"chunk": 0.02, "settle_s": 0.5, "after_trip_s": 0.2}
+"""How the policy runs on its own (:func:`~kinrefine.diagrams.session.
+run_autonomously`): half a second for the transformation system to settle
+onto the end pose (tau / 12.5 = 0.4 s); after a trip, 0.2 s for the stop
+to settle (the contact's push backs the policy off)."""
 
 
 def contact_oscillation(
@@ -885,10 +873,18 @@ def run_ur10_assembly(
     station = make_ur10_station(dmp, scenario)
     run = start_run(station)
     wall_start = time.perf_counter()
-    attempt = _run_autonomously(run, max_time=1.5 * dmp.tau)
-    snapshots = [
-        {"time": run.time, "policy": dmp, "wall": 0.0, "resynchronisations": 0.0}
-    ]
+    attempt = run_autonomously(run, 1.5 * dmp.tau, **AUTONOMY)
+    resyncs = station.stack.GetOutputPort("resynchronisations")
+    session = GuidedSession(
+        run.simulator,
+        station.stack,
+        run.stack_context,
+        dmp,
+        snapshot_extra=lambda: {
+            "resynchronisations": float(resyncs.Eval(run.stack_context)[0])
+        },
+        first_extra={"resynchronisations": 0.0},
+    )
 
     K_free = learning_gain(dmp, scenario, scenario.free_space_learning_fraction)
     K_contact = learning_gain(
@@ -906,7 +902,6 @@ def run_ur10_assembly(
         start_time=run.time,
     )
     session_end = attempt["end"] + scenario.max_session_time
-    clock = {"pass_wall": time.perf_counter()}
 
     def advance(dt):
         # The paper's wrist button (free-space gain until the release
@@ -919,79 +914,49 @@ def run_ur10_assembly(
             station.stack.SetGain(run.stack_context, K)
             run.simulator.AdvanceTo(min(run.time + scenario.gain_period_s, stop))
 
-    resyncs = station.stack.GetOutputPort("resynchronisations")
-
-    def pass_ended():
-        now = time.perf_counter()
-        snapshots.append(
-            {
-                "time": run.time,
-                "policy": station.stack.refined_policy(run.stack_context),
-                "wall": now - clock["pass_wall"],
-                "resynchronisations": float(resyncs.Eval(run.stack_context)[0]),
-            }
-        )
-        clock["pass_wall"] = now
-
-    run_pass_plan(
-        advance,
+    session.run(
         lambda: watch(run.time, run.leg()),
         station.pass_of_leg,
         keep_going=lambda: run.time < session_end,
-        on_pass_end=pass_ended,
+        advance=advance,
+        velocity_pass=False,
     )
-    session_end = run.time
+    snapshots, session_end, refined = session.snapshots, session.end, session.refined
     session_wall = time.perf_counter() - wall_start
-    logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
-    refined = station.stack.refined_policy(run.stack_context)
+    logs = collect_logs(station.loggers, run.root)
 
     times = logs["contact"].sample_times()
     contact = _contact_magnitude(logs)
-    metrics = {"scenario": json.loads(json.dumps(dataclasses.asdict(scenario)))}
+    metrics = {"scenario": scenario_dict(scenario)}
     metrics["contact_stiffness_N_per_m"] = effective_contact_stiffness(station)
-    metrics["initial_attempt"] = {
-        "tripped": attempt["tripped"],
-        "stop_progress": attempt["stop_progress"],
-        "depth_m": _depth(station, logs, attempt["end"]),
-        "max_force_N": float(contact[_window(times, 0.0, attempt["end"])].max()),
-        "duration_s": attempt["end"] - attempt["start"],
-        "realtime_factor": (attempt["end"] - attempt["start"]) / attempt["wall"],
-    }
-    metrics["passes"] = []
-    previous = attempt["end"]
-    for index, snapshot in enumerate(snapshots):
-        entry = policy_error(snapshot["policy"], station.target)
-        if index > 0:
-            window = _window(times, previous, snapshot["time"])
-            duration = snapshot["time"] - previous
-            entry.update(
-                {
-                    "max_force_N": float(contact[window].max()),
-                    "duration_s": duration,
-                    "realtime_factor": duration / snapshot["wall"],
-                    "stability": contact_oscillation(times[window], contact[window]),
-                    "resynchronisations": snapshot["resynchronisations"]
-                    - snapshots[index - 1]["resynchronisations"],
-                    "lateral_error_m": lateral_errors(snapshot["policy"], station),
-                    "wrist_deflection_max_m": wrist_deflection(
-                        logs, previous, snapshot["time"]
-                    ),
-                }
-            )
-            previous = snapshot["time"]
-        if index == 0:
-            entry["lateral_error_m"] = lateral_errors(snapshot["policy"], station)
-        metrics["passes"].append(entry)
+    metrics["initial_attempt"] = attempt_metrics(
+        attempt,
+        depth_m=_depth(station, logs, attempt["end"]),
+        max_force_N=float(contact[_window(times, 0.0, attempt["end"])].max()),
+    )
+    force = force_window(times, contact)
+
+    def between(index, previous, snapshot):
+        window = _window(times, previous, snapshot["time"])
+        return {
+            **force(index, previous, snapshot),
+            "stability": contact_oscillation(times[window], contact[window]),
+            "resynchronisations": snapshot["resynchronisations"]
+            - snapshots[index - 1]["resynchronisations"],
+            "lateral_error_m": lateral_errors(snapshot["policy"], station),
+            "wrist_deflection_max_m": wrist_deflection(
+                logs, previous, snapshot["time"]
+            ),
+        }
+
+    metrics["passes"] = pass_metrics(snapshots, station.target, attempt["end"], between)
+    metrics["passes"][0]["lateral_error_m"] = lateral_errors(dmp, station)
 
     replay, replay_logs = replay_policy(refined, scenario, target_for=dmp)
     metrics["final_replay"] = replay
-    sim_time = session_end + replay["duration_s"]
-    wall = session_wall + replay["wall_s"]
-    metrics["simulation"] = {
-        "simulated_time_s": sim_time,
-        "wall_time_s": wall,
-        "realtime_factor": sim_time / wall,
-    }
+    metrics["simulation"] = simulation_metrics(
+        session_end + replay["duration_s"], session_wall + replay["wall_s"]
+    )
     housing = station.housing
     return Ur10AssemblyResult(
         metrics=metrics,
@@ -1084,9 +1049,9 @@ def replay_policy(
     """
     quiet = dataclasses.replace(scenario, passes=[])
     station = make_ur10_station(policy, quiet, target_for=target_for)
-    run = start_run(station)
-    outcome = _run_autonomously(run, max_time=2.0 * policy.tau)
-    logs = {name: logger.FindLog(run.root) for name, logger in station.loggers.items()}
+    outcome, logs = replay_autonomously(
+        start_run(station), 2.0 * policy.tau, **AUTONOMY
+    )
     times = logs["contact"].sample_times()
     contact = _contact_magnitude(logs)
     depth = _depth(station, logs, outcome["end"])
@@ -1099,16 +1064,13 @@ def replay_policy(
         and max_force < scenario.force_limit_N
         and stability["stable"]
     )
-    duration = outcome["end"] - outcome["start"]
     return (
         {
             "depth_m": depth,
             "max_force_N": max_force,
             "tripped": outcome["tripped"],
             "success": bool(success),
-            "duration_s": duration,
-            "wall_s": outcome["wall"],
-            "realtime_factor": duration / outcome["wall"],
+            **outcome_timing(outcome),
             "stability": stability,
             "wrist_deflection_max_m": wrist_deflection(
                 logs, outcome["start"], outcome["end"]
@@ -1120,11 +1082,14 @@ def replay_policy(
 
 def write_outputs(result: Ur10AssemblyResult, out) -> list[Path]:
     """metrics.json, the paths with the bore and the contact force under ``out``."""
-    out = Path(out)
-    written = [write_metrics(out / "metrics.json", result.metrics)]
-    written += plot_paths(result, out / "paths")
-    written += plot_forces(result, out / "forces")
-    return written
+    return write_session_outputs(
+        result.metrics,
+        out,
+        [
+            ("paths", lambda path: plot_paths(result, path)),
+            ("forces", lambda path: plot_forces(result, path)),
+        ],
+    )
 
 
 def plot_paths(result: Ur10AssemblyResult, path_without_suffix) -> list[Path]:
@@ -1168,36 +1133,20 @@ def plot_paths(result: Ur10AssemblyResult, path_without_suffix) -> list[Path]:
 
 def plot_forces(result: Ur10AssemblyResult, path_without_suffix) -> list[Path]:
     """Contact force and progress over the session and the replay."""
-    # Lazy: matplotlib (under the style) takes longer to import than the
-    # scenario itself, and only the figures need it.
-    import matplotlib.pyplot as plt
-
-    from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
-
-    limit = result.metrics["scenario"]["force_limit_N"]
-    with paper_style():
-        figure, axes = plt.subplots(
-            2,
-            2,
-            figsize=(DOUBLE_COLUMN_WIDTH, 3.6),
-            sharex="col",
-            width_ratios=(3.0, 1.0),
-            layout="constrained",
-        )
-        for column, (name, logs) in enumerate(
-            (("session", result.logs), ("final replay", result.replay_logs))
-        ):
-            t = logs["contact"].sample_times()
-            axes[0, column].plot(t, _contact_magnitude(logs), color="C1")
-            axes[0, column].axhline(limit, color="k", ls=":", lw=0.8, label="limit")
-            axes[0, column].set_title(name)
-            axes[1, column].plot(t, logs["progress"].data()[0], label="progress")
-            axes[1, column].plot(t, logs["nu"].data()[0], label="nu")
-            axes[1, column].set_xlabel("time [s]")
-        axes[0, 0].set_ylabel("contact |f| [N]")
-        axes[1, 0].set_ylabel("[-]")
-        axes[1, 0].legend(loc="upper right")
-        return save_figure(figure, path_without_suffix)
+    return plot_session_signals(
+        [
+            ("session", result.logs, _contact_magnitude(result.logs)),
+            (
+                "final replay",
+                result.replay_logs,
+                _contact_magnitude(result.replay_logs),
+            ),
+        ],
+        result.metrics["scenario"]["force_limit_N"],
+        path_without_suffix,
+        force_ylabel="contact |f| [N]",
+        signals=("progress", "nu"),
+    )
 
 
 __all__ = [

@@ -29,7 +29,7 @@ from kinrefine.diagrams.panda_grinding import (
     solve_start_configuration,
     start_run,
 )
-from kinrefine.diagrams.station_run import start_station
+from kinrefine.diagrams.station import start_station
 from kinrefine.systems.contact_pressing import pressing_offset
 
 

@@ -14,9 +14,9 @@ import pytest
 from kinrefine.diagrams.point_refinement import (
     PointScenario,
     batch_baseline,
-    policy_error,
     run_point_refinement,
 )
+from kinrefine.diagrams.session import policy_error
 
 
 def _one_pass(variant):
