@@ -89,6 +89,7 @@ from kinrefine.diagrams.scenario_files import (
 )
 from kinrefine.diagrams.session import (
     GuidedSession,
+    SessionResult,
     collect_logs,
     pass_metrics,
     scenario_dict,
@@ -892,16 +893,12 @@ def _pole_legs(passes):
     return legs, pass_of_leg
 
 
-@dataclass
-class DualLwrPolesResult:
-    """Everything a ``dual-lwr-poles`` session produced."""
+@dataclass(kw_only=True)
+class DualLwrPolesResult(SessionResult):
+    """Everything a ``dual-lwr-poles`` session produced
+    (:class:`~kinrefine.diagrams.session.SessionResult`): also the station
+    and the insertion's logs."""
 
-    metrics: dict
-    initial_policy: CartesianDmp
-    refined_policy: CartesianDmp
-    target: TargetPath
-    logs: dict
-    snapshots: list
     station: DualLwrStation
     insertion_logs: dict | None = None
 

@@ -58,6 +58,7 @@ from kinrefine.diagrams.scenario_files import (
 )
 from kinrefine.diagrams.session import (
     GuidedSession,
+    SessionResult,
     collect_logs,
     force_window,
     outcome_timing,
@@ -643,19 +644,16 @@ def replay_policy(
     return metrics, logs
 
 
-@dataclass
-class PandaGrindingResult:
-    """Everything the session produced."""
+@dataclass(kw_only=True)
+class PandaGrindingResult(SessionResult):
+    """Everything the session produced
+    (:class:`~kinrefine.diagrams.session.SessionResult`): also the policy
+    after the velocity pass, the scenario, the replays' logs by name and
+    the phases' time spans."""
 
-    metrics: dict
-    initial_policy: CartesianDmp
-    refined_policy: CartesianDmp
     final_policy: CartesianDmp
-    target: TargetPath
     scenario: PandaGrindingScenario
-    logs: dict
     replay_logs: dict
-    snapshots: list
     phases: dict
 
 

@@ -66,6 +66,7 @@ from kinrefine.diagrams.scenario_files import (
 )
 from kinrefine.diagrams.session import (
     GuidedSession,
+    SessionResult,
     attempt_metrics,
     collect_logs,
     force_window,
@@ -94,6 +95,7 @@ from kinrefine.diagrams.station import (
     connect_drive,
     connect_impedance_controller,
     operator_legs,
+    policy_start_pose,
     session_ports,
     solve_start_ik,
     start_station,
@@ -529,10 +531,13 @@ def make_panda_station(
 
 def solve_start_configuration(station: PandaStation, plant_context) -> np.ndarray:
     """Joint angles with E at the policy's start pose (IK from q_home)."""
-    x0 = station.dmp.initial_state()
-    X_WE = RigidTransform(Quaternion(x0[6:10] / np.linalg.norm(x0[6:10])), x0[0:3])
     return solve_start_ik(
-        station.plant, plant_context, station.frame_E, X_WE, station.robot, "Panda"
+        station.plant,
+        plant_context,
+        station.frame_E,
+        policy_start_pose(station.dmp),
+        station.robot,
+        "Panda",
     )
 
 
@@ -547,19 +552,16 @@ AUTONOMOUS_SETTLE_S = 0.5
 (its time constant is tau / 12.5 = 0.4 s) before an autonomous run ends."""
 
 
-@dataclass
-class PandaPihResult:
-    """Everything the session produced."""
+@dataclass(kw_only=True)
+class PandaPihResult(SessionResult):
+    """Everything the session produced
+    (:class:`~kinrefine.diagrams.session.SessionResult`): also the policy
+    after the velocity pass, the hole's entry X_WH, the replay's logs, the
+    phases' time spans, the contact force of the session and the replay."""
 
-    metrics: dict
-    initial_policy: CartesianDmp
-    refined_policy: CartesianDmp
     final_policy: CartesianDmp
-    target: TargetPath
     X_WH: RigidTransform
-    logs: dict
     replay_logs: dict
-    snapshots: list
     phases: dict
     forces: dict
     scenario: PandaPihScenario | None = None

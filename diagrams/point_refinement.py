@@ -59,6 +59,7 @@ from kinrefine.diagrams.pass_plan import (
 from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 from kinrefine.diagrams.session import (
     GuidedSession,
+    SessionResult,
     collect_logs,
     pass_metrics,
     policy_error,
@@ -71,6 +72,7 @@ from kinrefine.diagrams.station import (
     add_loggers,
     add_operator,
     connect_by_name,
+    policy_start_pose,
 )
 from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.systems.batch_regression import batch_refinement
@@ -660,17 +662,13 @@ def make_point_diagram(
     )
 
 
-@dataclass
-class PointResult:
-    """Everything a run produced: metrics, the policies and the logs."""
+@dataclass(kw_only=True)
+class PointResult(SessionResult):
+    """Everything a run produced
+    (:class:`~kinrefine.diagrams.session.SessionResult`): also the policy
+    after the velocity pass."""
 
-    metrics: dict
-    initial_policy: CartesianDmp
-    refined_policy: CartesianDmp
     final_policy: CartesianDmp
-    target: TargetPath
-    logs: dict
-    snapshots: list
 
 
 def run_point_refinement(
@@ -832,19 +830,11 @@ def point_batch_baselines(result) -> dict:
 def place_tool_at_start(handles: PointDiagram, dmp: CartesianDmp, root) -> None:
     """Put the free tool of ``handles`` at the pose the policy starts from,
     in the diagram's root context ``root``."""
-    x0 = dmp.initial_state()
     handles.plant.SetFreeBodyPose(
         handles.plant.GetMyMutableContextFromRoot(root),
         handles.plant.GetBodyByName("tool"),
-        _rigid_transform(x0[6:10], x0[0:3]),
+        policy_start_pose(dmp),
     )
-
-
-def _rigid_transform(q, p):
-    from pydrake.common.eigen_geometry import Quaternion
-    from pydrake.math import RigidTransform
-
-    return RigidTransform(Quaternion(np.asarray(q) / np.linalg.norm(q)), np.asarray(p))
 
 
 __all__ = [

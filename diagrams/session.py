@@ -1,6 +1,8 @@
 """The session layer every scenario runs on: the guided session, its
 metrics, the autonomous run and the writing of outputs.
 
+* :class:`SessionResult`: what a session returns (metrics, policies, the
+  intended path, logs, snapshots).
 * :class:`GuidedSession`: the operator's passes
   (:func:`~kinrefine.diagrams.pass_plan.run_pass_plan`), a snapshot of the
   refined policy at the end of each pass, and the velocity pass (K_l = 0,
@@ -32,6 +34,7 @@ import dataclasses
 import json
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +46,29 @@ from kinrefine.models.files import atomic_write_text
 from kinrefine.models.quaternions import rotation_angle_between
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.human_operator import TargetPath
+
+
+@dataclass(kw_only=True)
+class SessionResult:
+    """What every scenario's session returns; each scenario's result adds
+    its own fields.
+
+    Attributes:
+        metrics: what ``metrics.json`` holds.
+        initial_policy: the policy the session started from.
+        refined_policy: the stack's policy at the end of the session.
+        target: the operator's intended path.
+        logs: the session's logs by name.
+        snapshots: the policy at the start and at the end of each pass
+            (:class:`GuidedSession`).
+    """
+
+    metrics: dict
+    initial_policy: CartesianDmp
+    refined_policy: CartesianDmp
+    target: TargetPath
+    logs: dict
+    snapshots: list
 
 
 class GuidedSession:
@@ -414,6 +440,7 @@ def plot_session_signals(
 
 __all__ = [
     "GuidedSession",
+    "SessionResult",
     "attempt_metrics",
     "collect_logs",
     "force_window",

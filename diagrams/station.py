@@ -26,8 +26,9 @@ adds its scene and its own systems and wires them with these parts:
 * :func:`add_visualizer`: Meshcat, for a builder given ``meshcat``;
 * :func:`operator_legs`: the hand's legs and their passes, with the
   idle leg of a station whose operator never takes hold;
-* :func:`solve_start_ik`: joint angles that put a frame at a pose, nearest
-  the robot's home configuration;
+* :func:`policy_start_pose` and :func:`solve_start_ik`: the pose a policy
+  starts from, and joint angles that put a frame at a pose, nearest the
+  robot's home configuration;
 * :class:`StationRun` and :func:`start_station`: the station in a
   Simulator at its start configuration, with the contexts a session reads.
 
@@ -41,6 +42,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
@@ -258,6 +260,12 @@ IK_POSITION_TOLERANCE_M = 1e-6
 IK_ORIENTATION_TOLERANCE_RAD = 1e-5
 
 
+def policy_start_pose(dmp: CartesianDmp) -> RigidTransform:
+    """X_WE, the pose the policy starts from (its initial state)."""
+    x0 = dmp.initial_state()
+    return RigidTransform(Quaternion(x0[6:10] / np.linalg.norm(x0[6:10])), x0[0:3])
+
+
 def solve_start_ik(
     plant, plant_context, frame_E, X_WE: RigidTransform, robot, robot_name: str
 ) -> np.ndarray:
@@ -367,6 +375,7 @@ __all__ = [
     "connect_drive",
     "connect_impedance_controller",
     "operator_legs",
+    "policy_start_pose",
     "session_ports",
     "solve_start_ik",
     "start_station",

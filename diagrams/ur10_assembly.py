@@ -66,6 +66,7 @@ from kinrefine.diagrams.scenario_files import (
 )
 from kinrefine.diagrams.session import (
     GuidedSession,
+    SessionResult,
     attempt_metrics,
     collect_logs,
     force_window,
@@ -91,6 +92,7 @@ from kinrefine.diagrams.station import (
     connect_by_name,
     connect_drive,
     operator_legs,
+    policy_start_pose,
     session_ports,
     solve_start_ik,
     start_station,
@@ -742,8 +744,7 @@ def make_ur10_station(
 
 def solve_start_configuration(station: Ur10Station, plant_context) -> np.ndarray:
     """Joint angles with E at the policy's start pose (IK from q_home)."""
-    x0 = station.dmp.initial_state()
-    X_WE = RigidTransform(Quaternion(x0[6:10] / np.linalg.norm(x0[6:10])), x0[0:3])
+    X_WE = policy_start_pose(station.dmp)
     if station.compliant is not None:
         # The plant has the device's joints too: solve on the controller's
         # (arm and peg, the same kinematics of E).
@@ -821,19 +822,16 @@ def contact_oscillation(
     }
 
 
-@dataclass
-class Ur10AssemblyResult:
-    """Everything the session produced."""
+@dataclass(kw_only=True)
+class Ur10AssemblyResult(SessionResult):
+    """Everything the session produced
+    (:class:`~kinrefine.diagrams.session.SessionResult`): also the
+    housing's pose X_WH, the bore's radius, depth and clearance, and the
+    replay's logs."""
 
-    metrics: dict
-    initial_policy: CartesianDmp
-    refined_policy: CartesianDmp
-    target: TargetPath
     X_WH: RigidTransform
     bore: dict
-    logs: dict
     replay_logs: dict
-    snapshots: list
     scenario: Ur10AssemblyScenario | None = None
 
 
