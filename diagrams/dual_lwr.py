@@ -96,7 +96,7 @@ from kinrefine.diagrams.session import (
     window_max,
     write_session_outputs,
 )
-from kinrefine.diagrams.station import add_visualizer
+from kinrefine.diagrams.station import add_visualizer, connect_arm_controller
 from kinrefine.models.environments import add_pole_socket
 from kinrefine.models.lwr4 import add_dual_lwr4
 from kinrefine.models.quaternions import quat_exp, quat_multiply
@@ -541,14 +541,7 @@ def make_dual_lwr_station(
 
     connect = builder.Connect
     for i, (arm, controller) in enumerate(zip(arms, controllers), start=1):
-        connect(
-            plant.get_state_output_port(arm.model_instance),
-            controller.get_estimated_state_input_port(),
-        )
-        connect(
-            controller.GetOutputPort("actuation"),
-            plant.get_actuation_input_port(arm.model_instance),
-        )
+        connect_arm_controller(builder, plant, arm.model_instance, controller)
         for measured, name in (
             ("p_WE", "p_W{}"),
             ("quaternion_WE", "quaternion_W{}"),

@@ -68,6 +68,7 @@ from kinrefine.diagrams.session import (
     GuidedSession,
     SessionResult,
     attempt_metrics,
+    blended_target_path,
     collect_logs,
     force_window,
     outcome_timing,
@@ -304,23 +305,15 @@ def intended_path(
     = I, w a minimum-jerk step over [blend_start, blend_end]; the blend
     interpolates the translation linearly and the rotation on its axis.
     """
-    rollout = dmp.rollout(TIME_STEP, 1.0)
-    base = TargetPath.from_rollout(rollout)
     X_PE = X_EP.inverse()
     angle_axis = X_PE.rotation().ToAngleAxis()
     axis, angle = angle_axis.axis(), angle_axis.angle()
-    p = np.empty_like(base.p)
-    q = np.empty_like(base.q)
-    span = scenario.blend_end - scenario.blend_start
-    for k, sigma in enumerate(base.progress):
-        u = float(np.clip((sigma - scenario.blend_start) / span, 0.0, 1.0))
-        w = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+
+    def blend(w, X_WE):
         R_blend = RotationMatrix(_angle_axis_quaternion(w * angle, axis))
-        X_blend = RigidTransform(R_blend, w * X_PE.translation())
-        X_WE = RigidTransform(Quaternion(base.q[k]), base.p[k]) @ X_blend
-        p[k] = X_WE.translation()
-        q[k] = X_WE.rotation().ToQuaternion().wxyz()
-    return TargetPath(progress=base.progress, p=p, q=q)
+        return X_WE @ RigidTransform(R_blend, w * X_PE.translation())
+
+    return blended_target_path(dmp, scenario.blend_start, scenario.blend_end, blend)
 
 
 def _angle_axis_quaternion(angle, axis):

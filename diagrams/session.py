@@ -8,6 +8,8 @@ metrics, the autonomous run and the writing of outputs.
   refined policy at the end of each pass, and the velocity pass (K_l = 0,
   Section III); the point scenario and the robot scenarios run theirs on
   it.
+* :func:`blended_target_path`: the operator's intended path, the policy's
+  path blended into the scenario's over a stretch of progress.
 * :func:`run_autonomously` and :func:`replay_autonomously`: the policy
   executed on its own (nu_cmd = 1, K_l = 0) on a
   :class:`~kinrefine.diagrams.station.StationRun`, until the force guard
@@ -38,6 +40,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform
 
 from kinrefine.diagrams.metrics import nearest
 from kinrefine.diagrams.pass_plan import run_pass_plan
@@ -168,6 +172,29 @@ class GuidedSession:
         self.velocity_wall = time.perf_counter() - self._pass_wall
         self.refined = self._learner.refined_policy(self._learner_context)
         return self
+
+
+def blended_target_path(
+    dmp: CartesianDmp, blend_start: float, blend_end: float, blend
+) -> TargetPath:
+    """The operator's target: the policy's path (nu = 1) blended into another.
+
+    Each pose X_WT(s) of the policy's rollout becomes ``blend(w,
+    X_WT)`` (a RigidTransform), w(s) a minimum-jerk step from 0 at
+    ``blend_start`` to 1 at ``blend_end`` (progress): the policy's path
+    before the blend, the scenario's intended one after it.
+    """
+    base = TargetPath.from_rollout(dmp.rollout(TIME_STEP, 1.0))
+    p = np.empty_like(base.p)
+    q = np.empty_like(base.q)
+    span = blend_end - blend_start
+    for k, sigma in enumerate(base.progress):
+        u = float(np.clip((sigma - blend_start) / span, 0.0, 1.0))
+        w = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+        X_WT = blend(w, RigidTransform(Quaternion(base.q[k]), base.p[k]))
+        p[k] = X_WT.translation()
+        q[k] = X_WT.rotation().ToQuaternion().wxyz()
+    return TargetPath(progress=base.progress, p=p, q=q)
 
 
 def run_autonomously(
@@ -442,6 +469,7 @@ __all__ = [
     "GuidedSession",
     "SessionResult",
     "attempt_metrics",
+    "blended_target_path",
     "collect_logs",
     "force_window",
     "outcome_timing",

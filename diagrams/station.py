@@ -14,6 +14,8 @@ adds its scene and its own systems and wires them with these parts:
 
 * :func:`add_wrench_stack`, :func:`add_operator`, :func:`add_drive`: the
   learning stack, the hand and the drive, at :data:`TIME_STEP`;
+* :func:`connect_arm_controller`: an arm's state into its controller,
+  the actuation back;
 * :func:`connect_impedance_controller`: the compliant robot's
   :class:`~kinrefine.systems.fs_impedance.FsImpedanceController` between
   the plant and the stack, returning the measured pose ports of E;
@@ -151,6 +153,19 @@ def add_drive(builder, phase_params, force_limit: float) -> AutonomousDrive:
     )
 
 
+def connect_arm_controller(builder, plant, model_instance, controller) -> None:
+    """Close the loop of one arm: its state into ``controller``, the
+    controller's actuation into the plant."""
+    builder.Connect(
+        plant.get_state_output_port(model_instance),
+        controller.get_estimated_state_input_port(),
+    )
+    builder.Connect(
+        controller.GetOutputPort("actuation"),
+        plant.get_actuation_input_port(model_instance),
+    )
+
+
 def connect_impedance_controller(builder, plant, robot, controller, stack) -> dict:
     """Wire the Frenet-Serret impedance between the plant and the stack.
 
@@ -159,17 +174,9 @@ def connect_impedance_controller(builder, plant, robot, controller, stack) -> di
     into the controller.  Returns E's measured pose and velocity as the
     stack and the operator name them: {"p_WT", "quaternion_WT", "V_WT"}.
     """
-    connect = builder.Connect
-    connect(
-        plant.get_state_output_port(robot.model_instance),
-        controller.get_estimated_state_input_port(),
-    )
-    connect(
-        controller.GetOutputPort("actuation"),
-        plant.get_actuation_input_port(robot.model_instance),
-    )
+    connect_arm_controller(builder, plant, robot.model_instance, controller)
     for name in ("p_WD", "quaternion_WD", "V_WD", "A_WD", "R_WF"):
-        connect(stack.GetOutputPort(name), controller.GetInputPort(name))
+        builder.Connect(stack.GetOutputPort(name), controller.GetInputPort(name))
     return {
         "p_WT": controller.GetOutputPort("p_WE"),
         "quaternion_WT": controller.GetOutputPort("quaternion_WE"),
@@ -371,6 +378,7 @@ __all__ = [
     "add_operator",
     "add_visualizer",
     "add_wrench_stack",
+    "connect_arm_controller",
     "connect_by_name",
     "connect_drive",
     "connect_impedance_controller",

@@ -68,6 +68,7 @@ from kinrefine.diagrams.session import (
     GuidedSession,
     SessionResult,
     attempt_metrics,
+    blended_target_path,
     collect_logs,
     force_window,
     outcome_timing,
@@ -303,28 +304,20 @@ def intended_path(dmp: CartesianDmp, scenario: Ur10AssemblyScenario) -> TargetPa
     (the displacement of the housing), w a minimum-jerk step over
     [blend_start, blend_end].
     """
-    rollout = dmp.rollout(TIME_STEP, 1.0)
-    base = TargetPath.from_rollout(rollout)
     X_WH = housing_pose(scenario)
     pivot = nominal_entry(scenario).translation()
     shift = X_WH.translation() - pivot
     angle_axis = X_WH.rotation().ToAngleAxis()
     axis, angle = angle_axis.axis(), angle_axis.angle()
-    p = np.empty_like(base.p)
-    q = np.empty_like(base.q)
-    span = scenario.blend_end - scenario.blend_start
-    for k, sigma in enumerate(base.progress):
-        u = float(np.clip((sigma - scenario.blend_start) / span, 0.0, 1.0))
-        w = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+
+    def blend(w, X_WT):
         # w of the housing's move: its rotation about the nominal entry, then
         # its shift (w = 1: X_WH X_WH0^-1, the move of the housing itself).
         half = 0.5 * w * angle
         R = RotationMatrix(Quaternion(math.cos(half), *(math.sin(half) * axis)))
-        X_blend = RigidTransform(R, pivot - R @ pivot + w * shift)
-        X_WT = X_blend @ RigidTransform(Quaternion(base.q[k]), base.p[k])
-        p[k] = X_WT.translation()
-        q[k] = X_WT.rotation().ToQuaternion().wxyz()
-    return TargetPath(progress=base.progress, p=p, q=q)
+        return RigidTransform(R, pivot - R @ pivot + w * shift) @ X_WT
+
+    return blended_target_path(dmp, scenario.blend_start, scenario.blend_end, blend)
 
 
 def _legs(scenario: Ur10AssemblyScenario):
