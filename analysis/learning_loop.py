@@ -65,6 +65,7 @@ from kinrefine.analysis.stability import (
 )
 from kinrefine.models.validation import as_array, positive_finite
 from kinrefine.systems.cdmp import CartesianDmp
+from kinrefine.systems.gain_scheduler import LearningBound
 from kinrefine.systems.rls_learner import RlsCore, RlsParams
 
 _PROBE = np.ones(6)
@@ -158,8 +159,12 @@ def rho_trajectory(
     )
 
 
+LEG_RAMP_S = 0.5
+"""How long the hand and eq (18) take to reach a leg's speed [s]."""
+
+
 def leg_nu(
-    speeds, durations, tau: float, time_step: float = 1e-3, ramp: float = 0.5
+    speeds, durations, tau: float, time_step: float = 1e-3, ramp: float = LEG_RAMP_S
 ) -> np.ndarray:
     """nu per tick of a pass plan: each leg at progress rate ``speed`` [1/s]
     (nu = speed tau, signed), reached over ``ramp`` seconds from the
@@ -420,3 +425,54 @@ def pass_boundary(
     if is_stable(MAX_GAIN_FACTOR * guess):
         return math.inf
     return bisect_stable_gain(is_stable, guess, rtol)
+
+
+# ------------------------------------------------ the scheduler's table
+CALIBRATION_STIFFNESSES = (1e2, 3e2, 1e3, 3e3, 1e4, 3e4, 1e5, 3e5, 1e6)
+"""The knots of :func:`pass_map_bound` [N/m]: the hand's 100 N/m to a
+rigid housing in series with the UR10 (1.5e5 N/m at the tool)."""
+
+
+def pass_map_bound(
+    params: AdmittanceLoopParams,
+    dmp: CartesianDmp,
+    rls: RlsParams,
+    *,
+    nu_ref: float = 0.5,
+    progress: float = 0.9,
+    offset: float = 1e-3,
+    k_env_grid=CALIBRATION_STIFFNESSES,
+) -> LearningBound:
+    """The pass map's boundary as the gain scheduler's table.
+
+    The pass: the CDMP of ``dmp`` at constant ``nu_ref`` (reached over
+    :func:`leg_nu`'s ramp) from progress 0 to ``progress``, the learner
+    ``rls`` from a reset, the environment's rest ``offset`` [m] along it
+    (reached over the same ramp), a bilateral contact (a unilateral one
+    only chatters off it); each knot's K_l* is :func:`pass_boundary` at
+    ``params`` with that k_env.  The table then bounds the loop of a pass
+    at least as fast as this one (K_l* grows with nu, ~nu^0.6 measured:
+    docs/experiments/stability_schedule.md).
+    """
+    nu_ref = positive_finite("nu_ref", nu_ref)
+    seconds = positive_finite("progress", progress) * dmp.tau / nu_ref
+    nu = leg_nu([nu_ref / dmp.tau], [seconds], dmp.tau, params.time_step)
+    trajectory = rho_trajectory(dmp, rls, nu, params.time_step)
+    # The rest position comes in with nu's ramp: a step would press the
+    # stiffest knots past the criterion before the arm could yield.
+    offsets = float(offset) * np.minimum(trajectory.t / LEG_RAMP_S, 1.0)
+    grid = tuple(float(k) for k in k_env_grid)
+    bounds = tuple(
+        pass_boundary(replace(params, k_env=k, nu=nu_ref), trajectory, offsets)
+        for k in grid
+    )
+    return LearningBound(
+        k_env=grid,
+        K_l=bounds,
+        nu_ref=nu_ref,
+        source=(
+            f"pass map: N = {dmp.num_kernels}, tau = {dmp.tau:g} s, "
+            f"regressor {rls.regressor}, nu {nu_ref:g} to progress {progress:g}, "
+            f"k_robot {params.k_robot:g} N/m"
+        ),
+    )

@@ -48,8 +48,15 @@ from kinrefine.analysis.stability_variants import (
     DEMONSTRATION_SPEED,
     PANDA_TASK_INERTIA,
 )
+from kinrefine.diagrams.ur10_gain_schedule import LOOP_DELAY_TICKS
 from kinrefine.models.validation import as_array, finite, positive_finite
 from kinrefine.systems.cdmp import DmpGains
+from kinrefine.systems.phase_bound import (
+    PhaseLoopModel,
+    delayed_crossing_gain,
+    rigid_sampling_gain,
+    sampling_limit,
+)
 from kinrefine.systems.phase_controller import (
     PhaseControllerParams,
     hold_reversal,
@@ -61,11 +68,10 @@ UPDATE_RATES_HZ = (125.0, 500.0, 1000.0)
 """Update rates of the answer [Hz]: a UR CB3 interface (125), an e-Series
 (500) and the stations' 1 kHz."""
 
-STATION_LOOP_DELAY_TICKS = 3
+STATION_LOOP_DELAY_TICKS = LOOP_DELAY_TICKS
 """Ticks from a contact-force sample to the reference the arm follows in
-the ur10-assembly station: the sensor samples the plant's reaction (1),
-the stack reads the sensor's held sample (2), the differential IK reads
-the stack's p_WD (3); docs/stability_phase.md counts them."""
+the ur10-assembly station (:data:`~kinrefine.diagrams.ur10_gain_schedule.
+LOOP_DELAY_TICKS`)."""
 
 
 @dataclass(frozen=True)
@@ -303,62 +309,39 @@ def critical_gain_routh(params: PhaseLoopParams) -> float:
     return c * k / (params.path_speed * params.k_robot * denominator)
 
 
+def loop_model(params: PhaseLoopParams) -> PhaseLoopModel:
+    """The closed forms' view of ``params``
+    (:class:`~kinrefine.systems.phase_bound.PhaseLoopModel`)."""
+    return PhaseLoopModel(
+        k_robot=params.k_robot,
+        c_robot=params.c_robot,
+        mass=params.mass,
+        path_speed=params.path_speed,
+        update_period=params.update_period,
+        loop_delay_ticks=params.loop_delay_ticks,
+        filter_cutoff_hz=params.filter_cutoff_hz,
+        c_env=params.c_env,
+    )
+
+
 def loop_delay(params: PhaseLoopParams) -> float:
-    """D = L T: the forward integrator's half tick, the hold's half tick and
-    L - 1 whole ticks of the delay line [s]."""
-    return params.loop_delay_ticks * params.update_period
+    """D = L T [s] (:attr:`~kinrefine.systems.phase_bound.PhaseLoopModel.delay`)."""
+    return loop_model(params).delay
 
 
 def critical_gain_delayed(params: PhaseLoopParams) -> float:
-    """The phase-crossing bound with the delay D and the sensor's low-pass.
-
-    Loop gain v k1 k_r (k_e + c_e s) e^(-s D) / (s (m s^2 + c s + k)(1 + t_f s)):
-    the crossing w solves angle(k - m w^2 + j c w) + w D + atan(w t_f)
-    - atan(w c_e / k_e) = pi / 2 (bisection; the left side grows with w),
-    and k1* = w |k - m w^2 + j c w| |1 + j w t_f| / (v k_r |k_e + j c_e w|).
-    """
-    m, k_r, k_e = params.mass, params.k_robot, params.k_env
-    c = params.c_robot + params.c_env
-    k = k_r + k_e
-    D = loop_delay(params)
-    t_f = 0.0
-    if params.filter_cutoff_hz is not None:
-        t_f = 1.0 / (2.0 * math.pi * params.filter_cutoff_hz)
-
-    def phase(w):
-        return (
-            math.atan2(c * w, k - m * w * w)
-            + w * D
-            + math.atan(w * t_f)
-            - math.atan2(params.c_env * w, k_e)
-        )
-
-    lo, hi = 0.0, 0.5 * math.pi / D
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if phase(mid) > 0.5 * math.pi else (mid, hi)
-    w = 0.5 * (lo + hi)
-    magnitude = abs(complex(k - m * w * w, c * w)) * abs(complex(1.0, w * t_f))
-    return (
-        w * magnitude / (params.path_speed * k_r * abs(complex(k_e, params.c_env * w)))
-    )
-
-
-def sampling_limit(loop_delay_ticks: int) -> float:
-    """a_L = 2 sin(pi / (4 L - 2)): z^L - z^(L-1) + a is stable iff 0 < a < a_L
-    (2, 1, 0.618, 0.445 for L = 1..4; docs/stability_phase.md)."""
-    return 2.0 * math.sin(math.pi / (4 * loop_delay_ticks - 2))
+    """The phase-crossing bound with the delay D and the sensor's low-pass,
+    :func:`~kinrefine.systems.phase_bound.delayed_crossing_gain` at
+    ``params``' k_env."""
+    return delayed_crossing_gain(params.k_env, loop_model(params))
 
 
 def critical_gain_rigid(params: PhaseLoopParams) -> float:
-    """k1* against a rigid, damped environment: the tool stands still and the
-    force sampled at t_k is k_r times the reference held over the tick
-    before it, so r_k = r_(k-1) - T v k1 k_r r_(k-1-L): k1* = a_(L+1) /
-    (T v k_r) (no filter).  Undamped contact modes alias above ~1e8 N/m and
-    move the sampled model's bound off it."""
-    return sampling_limit(params.loop_delay_ticks + 1) / (
-        params.update_period * params.path_speed * params.k_robot
-    )
+    """k1* against a rigid, damped environment,
+    :func:`~kinrefine.systems.phase_bound.rigid_sampling_gain`.  Undamped
+    contact modes alias above ~1e8 N/m and move the sampled model's bound
+    off it."""
+    return rigid_sampling_gain(loop_model(params))
 
 
 CLOSED_FORMS = {

@@ -31,9 +31,6 @@ import math
 import time
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
-from pydrake.math import RigidTransform
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from kinrefine.analysis.phase_loop import (
@@ -43,21 +40,17 @@ from kinrefine.analysis.phase_loop import (
     oscillation_metrics,
 )
 from kinrefine.diagrams import ur10_assembly
-from kinrefine.diagrams.station import solve_start_ik, start_station
+from kinrefine.diagrams.station import start_station
+from kinrefine.diagrams.ur10_gain_schedule import (
+    rim_contact,
+    rim_phase_model,
+    rollout_pose,
+    ur10_arm_at,
+)
 from kinrefine.models.environments import (
     DEFAULT_DISSIPATION,
-    effective_normal_stiffness,
 )
-from kinrefine.models.tools import add_tool
-from kinrefine.models.ur10 import add_ur10
 from kinrefine.models.validation import positive_finite
-from kinrefine.systems.stiff_arm import (
-    UR10_REFLECTED_INERTIA,
-    StiffArmParams,
-    critically_damped_gains,
-    set_reflected_inertia,
-    tcp_compliance,
-)
 
 STATION_CONTACT_STIFFNESSES = (2e4, 1e5, 1e6)
 """The scenario's ``contact_stiffness`` values of the check [N/m] (each
@@ -71,12 +64,6 @@ compliant wrist above it and on to where it chatters (measured: 4.9-10.9
 k1*, docs/stability_phase.md)."""
 
 
-RIM_CONTACT_POINTS = 4
-"""Point contacts between the part and the housing's rim while the part
-presses on it (measured: ``run_station_check``'s ``contact_points``, 4 with
-and without the compliant wrist at 1e5 N/m): the rim's stiffness is four
-pairs in parallel."""
-
 NO_GUARD_N = 1e4
 """The force guard's limit during the check [N]: never reached, so the loop
 runs on instead of stopping at the first 30 N."""
@@ -85,31 +72,8 @@ runs on instead of stopping at the first 30 N."""
 def contact_progress(dmp, scenario) -> tuple[float, int, object]:
     """(progress, sample, rollout): where the nu = 1 rollout's E first reaches
     the housing's top face (the part's end face meets the rim)."""
-    rollout = dmp.rollout(ur10_assembly.TIME_STEP, 1.0)
     top = ur10_assembly.housing_pose(scenario).translation()[2]
-    k = int(np.argmax(rollout.p[:, 2] <= top))
-    return float(rollout.progress[k]), k, rollout
-
-
-def ur10_arm_at(X_WE: RigidTransform):
-    """(plant, context, frame_E, kp): a continuous plant of the UR10 with the
-    peg and the drive inertia, as the stiff arm's controller models it, at
-    the IK solution that puts E at ``X_WE``; kp of the 20 Hz joint loop."""
-    plant = MultibodyPlant(0.0)
-    robot = add_ur10(plant)
-    tool = add_tool(plant, robot, "peg")
-    plant.Finalize()
-    set_reflected_inertia(plant, robot, UR10_REFLECTED_INERTIA)
-    context = plant.CreateDefaultContext()
-    q = solve_start_ik(plant, context, tool.frame_E, X_WE, robot, "UR10")
-    plant.SetPositions(context, q)
-    kp, _ = critically_damped_gains(StiffArmParams().bandwidth_hz)
-    return plant, context, tool.frame_E, kp
-
-
-def _pose(rollout, k) -> RigidTransform:
-    q = rollout.q[k]
-    return RigidTransform(Quaternion(q / np.linalg.norm(q)), rollout.p[k])
+    return rim_contact(dmp, top, ur10_assembly.TIME_STEP)
 
 
 def station_loop_params(scenario, contact_force: float, dmp=None) -> PhaseLoopParams:
@@ -117,42 +81,36 @@ def station_loop_params(scenario, contact_force: float, dmp=None) -> PhaseLoopPa
     with ``contact_force`` [N] (module docstring); ``dmp`` is fitted if not
     given.
 
-    The rim's stiffness is :data:`RIM_CONTACT_POINTS` point pairs in
-    parallel; each pair's Hunt-Crossley law f = k x (1 + d x') has, at rest
-    with its share of the force, the damping d f_i, so c_env = d f_0 for the
-    total f_0 (d = 5 s/m for both geometries).
-    The arm is the stiff arm's default (20 Hz, no sensor low-pass).
+    :func:`~kinrefine.diagrams.ur10_gain_schedule.rim_phase_model` gives the
+    arm, the rim's stiffness and the sensor.  Each point pair's
+    Hunt-Crossley law f = k x (1 + d x') has, at rest with its share of the
+    force, the damping d f_i, so c_env = d f_0 for the total f_0 (d = 5 s/m
+    for both geometries).
     """
     dmp = ur10_assembly.fit_policy(scenario) if dmp is None else dmp
-    _, k, rollout = contact_progress(dmp, scenario)
-    speed = float(np.linalg.norm(rollout.v[k]))
-    t_p = rollout.v[k] / speed
-    plant, context, frame_E, kp = ur10_arm_at(_pose(rollout, k))
-    compliance = tcp_compliance(plant, context, frame_E, kp)
-    k_robot = 1.0 / float(t_p @ compliance @ t_p)
-    omega_n = math.sqrt(kp)
-    model_mass = k_robot / omega_n**2
     # The part and the device's links below the sensor, which the
     # controller's model (the peg) leaves out; rigid, the peg stands for it.
     part_mass = 0.0
     if scenario.compliant_wrist:
         part_mass = scenario.part_mass_kg + 3 * ur10_assembly.WRIST_LINK_MASS
-    k_env = RIM_CONTACT_POINTS * effective_normal_stiffness(
-        scenario.contact_stiffness, scenario.contact_stiffness
-    )
-    # The rim's normal is vertical; the loop sees it through t_p twice (the
-    # reading's projection and the reference's motion).
-    cosine = abs(float(t_p[2]))
-    return PhaseLoopParams(
-        k_env=k_env * cosine**2,
+    model, k_env = rim_phase_model(
+        dmp,
+        top_z=ur10_assembly.housing_pose(scenario).translation()[2],
+        contact_stiffness=scenario.contact_stiffness,
+        moving_mass_extra=part_mass,
+        time_step=ur10_assembly.TIME_STEP,
         c_env=DEFAULT_DISSIPATION * positive_finite("contact_force", contact_force),
-        k_robot=k_robot,
-        c_robot=2.0 * model_mass * omega_n,
-        mass=model_mass + part_mass,
-        path_speed=speed,
-        update_period=ur10_assembly.TIME_STEP,
-        loop_delay_ticks=STATION_LOOP_DELAY_TICKS,
-        filter_cutoff_hz=StiffArmParams().ft_sensor.cutoff_hz,
+    )
+    return PhaseLoopParams(
+        k_env=k_env,
+        c_env=model.c_env,
+        k_robot=model.k_robot,
+        c_robot=model.c_robot,
+        mass=model.mass,
+        path_speed=model.path_speed,
+        update_period=model.update_period,
+        loop_delay_ticks=model.loop_delay_ticks,
+        filter_cutoff_hz=model.filter_cutoff_hz,
     )
 
 
@@ -290,7 +248,7 @@ def rotational_loop_params(k_env_rotational: float, scenario=None) -> PhaseLoopP
     speeds = np.linalg.norm(rollout.w, axis=1)
     k = int(np.argmax(speeds))
     t_r = rollout.w[k] / speeds[k]
-    plant, context, frame_E, kp = ur10_arm_at(_pose(rollout, k))
+    plant, context, frame_E, kp = ur10_arm_at(rollout_pose(rollout, k))
     J_w = plant.CalcJacobianAngularVelocity(
         context,
         JacobianWrtVariable.kV,

@@ -6,14 +6,15 @@ Usage::
     kinrefine stability --variant b --robot ur10 --scheduler-demo --out DIR
     kinrefine stability --variant a --robot panda --out DIR
     kinrefine stability --variant c --robot lwr4 --out DIR
-    kinrefine stability --loop learning|phase|passes --out DIR [--quick]
+    kinrefine stability --loop learning|phase|passes|schedule --out DIR [--quick]
 
 These analyse the learner frozen after a reset (``--loop frozen``, the
 default); ``--loop learning`` (:mod:`~kinrefine.analysis.learning_cli`) the
 learner that runs, ``--loop phase`` (:mod:`~kinrefine.analysis.phase_cli`)
 eq (18)'s loop, ``--loop passes`` (:mod:`~kinrefine.analysis.pass_cli`)
-the pass-to-pass convergence.  Each variant has the loops through the environment that
-Section III names
+the pass-to-pass convergence, ``--loop schedule``
+(:mod:`~kinrefine.analysis.schedule_cli`) the gain schedule built on them.
+Each variant has the loops through the environment that Section III names
 (:mod:`kinrefine.analysis.stability`, :mod:`~kinrefine.analysis.stability_variants`,
 :mod:`~kinrefine.analysis.stability_multibody`):
 
@@ -66,6 +67,7 @@ from kinrefine.analysis import scheduler_demo, stability, stability_variants
 from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
 from kinrefine.analysis.pass_cli import command_passes_stability
 from kinrefine.analysis.phase_cli import command_phase_stability
+from kinrefine.analysis.schedule_cli import command_schedule_stability
 from kinrefine.analysis.stability_multibody import (
     TIME_DOMAIN_K_ENV,
     MultibodyLoop,
@@ -505,14 +507,16 @@ def add_stability_parser(subparsers):
     parser.add_argument("--quick", action="store_true", help="12 x 12 grids")
     parser.add_argument(
         "--loop",
-        choices=("frozen", "learning", "phase", "passes"),
+        choices=("frozen", "learning", "phase", "passes", "schedule"),
         default="frozen",
         help="frozen (default): the loops of --variant with the learner "
         "frozen after a reset; learning: eq (25)'s loop with the learner that "
         "runs, predicted and found in the point diagram (variant b); phase: "
         "eq (18)'s admittance loop against an environment ahead "
         "(--robot ur10|panda); passes: pass-to-pass convergence of eqs "
-        "(25)-(26) against kappa",
+        "(25)-(26) against kappa; schedule: the gain schedule recalibrated on "
+        "the learning and phase bounds, through a tenfold stiffening of the "
+        "ur10-assembly station",
     )
     parser.add_argument(
         "--scheduler-demo",
@@ -585,6 +589,8 @@ def command_stability(args) -> int:
         return command_phase_stability(args)
     if loop == "passes":
         return command_passes_stability(args)
+    if loop == "schedule":
+        return command_schedule_stability(args)
     if loop == "learning":
         from kinrefine.analysis.learning_cli import command_learning_stability
 

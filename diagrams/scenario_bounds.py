@@ -109,6 +109,22 @@ BOUNDS = (
         "overshoots, and the paper's regressor diverges over passes already at 1",
     ),
     Bound(
+        r"schedule_margin",
+        0.0,
+        1.0,
+        "",
+        "a fraction of the critical gain: at 1 the loop is on its boundary",
+    ),
+    Bound(
+        r"stiffness_jump_factor",
+        1e-3,
+        1e3,
+        "",
+        "the contact's point stiffness stays within 1e6 N/m of a 1e3 jump "
+        "from the default (the stiffness bound's reason)",
+    ),
+    Bound(r"stiffness_jump_pass", 1, 100, "", "a session has a few passes"),
+    Bound(
         r"k[1-4]",
         0.0,
         1e4,

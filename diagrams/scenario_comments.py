@@ -227,6 +227,15 @@ UR10_ASSEMBLY = {
     "contact_gain_follows_nu": "likewise beyond the release",
     "contact_learns_orientation": "learn d' rotation beyond the release too",
     "gain_period_s": "how often the session sets K_l [s]",
+    "gain_schedule": (
+        "button: the two K_l above and fixed k1, k2 (the paper's wrist "
+        "button); estimated: K_l and k1, k2 from the contact's estimated "
+        "stiffness (kinrefine.diagrams.ur10_gain_schedule).",
+        None,
+    ),
+    "schedule_margin": "K_l / K_l* and k1 / k1* when estimated, (0, 1)",
+    "stiffness_jump_factor": "housing and part stiffen by this, 1: never",
+    "stiffness_jump_pass": "at the start of this guided pass (>= 1)",
     "operator": (
         "The simulated operator's hand (kinrefine.systems.human_operator."
         "OperatorParams).",

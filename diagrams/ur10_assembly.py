@@ -98,6 +98,11 @@ from kinrefine.diagrams.station import (
     solve_start_ik,
     start_station,
 )
+from kinrefine.diagrams.ur10_gain_schedule import (
+    UR10_LEARNING_BOUND,
+    add_gain_scheduler,
+    rim_phase_model,
+)
 from kinrefine.models.demonstrations import Demonstration, peg_in_hole_approach
 from kinrefine.models.environments import (
     ACTUATOR_RADIUS,
@@ -105,10 +110,16 @@ from kinrefine.models.environments import (
     add_actuator_housing,
     contact_properties,
     effective_normal_stiffness,
+    set_point_stiffness,
 )
 from kinrefine.models.tools import add_tool
 from kinrefine.models.ur10 import add_ur10
 from kinrefine.systems.cdmp import CartesianDmp
+from kinrefine.systems.gain_scheduler import (
+    GainScheduler,
+    GainSchedulerParams,
+    PhaseSchedule,
+)
 from kinrefine.systems.human_operator import (
     OperatorParams,
     TargetPath,
@@ -121,6 +132,13 @@ from kinrefine.systems.tcp_signals import (
     SensorWrenchAtTcp,
     TcpVelocity,
 )
+
+GAIN_SCHEDULES = ("button", "estimated")
+"""The learner's and eq (18)'s gain schedules (:class:`Ur10AssemblyScenario`)."""
+
+ESTIMATOR_DEAD_ZONE = 2e-6
+"""The estimated schedule's displacement trigger [m]: the rim at 4e5 N/m
+moves 2.5 um per newton, and the simulated TCP pose carries no noise."""
 
 FS_MIN_SPEED = 0.01
 """Path speed at nu = 1 below which the Frenet-Serret frame holds [m/s]
@@ -177,6 +195,15 @@ class Ur10AssemblyScenario:
             the moment of d' (False: its rotational part is 0; module
             docstring, "Orientation in contact").
         gain_period_s: how often the session loop sets K_l [s].
+        gain_schedule: "button" (the paper's wrist button: the two K_l
+            above and the fixed k1, k2) or "estimated" (K_l and k1, k2
+            from the contact's estimated stiffness,
+            :mod:`~kinrefine.diagrams.ur10_gain_schedule`; the button's
+            rotational K_l stays).
+        schedule_margin: K_l / K_l* and k1 / k1* of the estimated schedule.
+        stiffness_jump_factor: the housing and the part stiffen by this
+            factor at the start of pass ``stiffness_jump_pass`` (1: never).
+        stiffness_jump_pass: the pass (1 = the first guided pass).
         operator, phase_controller: the hand and eq (18)'s gains.
         max_session_time: simulated limit of the guided session [s].
     """
@@ -218,6 +245,10 @@ class Ur10AssemblyScenario:
     contact_gain_follows_nu: bool = False
     contact_learns_orientation: bool = True
     gain_period_s: float = 0.01
+    gain_schedule: str = "button"
+    schedule_margin: float = 0.5
+    stiffness_jump_factor: float = 1.0
+    stiffness_jump_pass: int = 3
     operator: OperatorParams = field(
         default_factory=lambda: OperatorParams(tolerance=0.003, patience=2.0)
     )
@@ -259,6 +290,20 @@ class Ur10AssemblyScenario:
         check_number(
             "button_release_progress", self.button_release_progress, low=0.0, high=1.0
         )
+        if self.gain_schedule not in GAIN_SCHEDULES:
+            raise ValueError(
+                f"gain_schedule must be one of {', '.join(GAIN_SCHEDULES)}, "
+                f"got {self.gain_schedule!r}"
+            )
+        check_number("schedule_margin", self.schedule_margin, low=0.0, high=1.0)
+        if not 0.0 < self.schedule_margin < 1.0:
+            raise ValueError(
+                f"schedule_margin must be in (0, 1), got {self.schedule_margin!r}"
+            )
+        check_number(
+            "stiffness_jump_factor", self.stiffness_jump_factor, low=0.0, low_open=True
+        )
+        check_integer("stiffness_jump_pass", self.stiffness_jump_pass, low=1)
         if not self.bore_depth_m > self.insertion_depth_m > 0.0:
             raise ValueError(
                 "need bore_depth_m > insertion_depth_m > 0, got "
@@ -373,6 +418,7 @@ class Ur10Station(Station):
     part_geometry_id: object
     compliant: CompliantPart | None
     X_WH: RigidTransform
+    scheduler: GainScheduler | None = None
 
 
 PART_SIDES = 48
@@ -618,6 +664,40 @@ def add_ur10_scene(builder, scenario: Ur10AssemblyScenario) -> dict:
     }
 
 
+def estimated_schedule(dmp: CartesianDmp, scenario: Ur10AssemblyScenario):
+    """The GainSchedulerParams of ``gain_schedule: estimated``: K_l from
+    :data:`~kinrefine.diagrams.ur10_gain_schedule.UR10_LEARNING_BOUND`
+    capped at kappa = ``free_space_learning_fraction`` against the estimate
+    (where passes still converge), k1 and k2 from the rim's phase loop (the
+    scenario's k1, k2 at most), both at ``schedule_margin``; the estimate
+    floored at the operator's hand."""
+    part_mass = 0.0
+    if scenario.compliant_wrist:
+        part_mass = scenario.part_mass_kg + 3 * WRIST_LINK_MASS
+    model, _ = rim_phase_model(
+        dmp,
+        top_z=housing_pose(scenario).translation()[2],
+        contact_stiffness=scenario.contact_stiffness,
+        moving_mass_extra=part_mass,
+        time_step=TIME_STEP,
+    )
+    gains = scenario.phase_controller
+    return GainSchedulerParams(
+        margin=scenario.schedule_margin,
+        dead_zone=ESTIMATOR_DEAD_ZONE,
+        minimum_stiffness=scenario.operator.translational_stiffness,
+        learning_bound=UR10_LEARNING_BOUND,
+        pass_fraction=scenario.free_space_learning_fraction,
+        phase=PhaseSchedule(
+            model,
+            margin=scenario.schedule_margin,
+            k1_max=gains.k1,
+            k2_max=gains.k2,
+        ),
+        dimension=3,
+    )
+
+
 def make_ur10_station(
     dmp: CartesianDmp,
     scenario: Ur10AssemblyScenario,
@@ -709,6 +789,18 @@ def make_ur10_station(
     if compliant is not None:
         # The device's deflection: x, y [m], rx, ry [rad], then velocities.
         logged["wrist"] = plant.get_state_output_port(tool.body.model_instance())
+    scheduler = None
+    if scenario.gain_schedule == "estimated":
+        scheduler = add_gain_scheduler(
+            builder,
+            estimated_schedule(original, scenario),
+            p_WT=measured["p_WT"],
+            quaternion_WT=measured["quaternion_WT"],
+            F_T=at_tcp.GetOutputPort("F_T"),
+            nu=stack.GetOutputPort("nu"),
+            time_step=TIME_STEP,
+        )
+        logged["k_env_hat"] = scheduler.GetOutputPort("k_env_hat")
     loggers = add_loggers(builder, logged)
     add_visualizer(builder, scene["scene_graph"], meshcat)
     diagram = builder.Build()
@@ -732,6 +824,7 @@ def make_ur10_station(
         dmp=dmp,
         K_l=np.asarray(K_l, float),
         ports=measured,
+        scheduler=scheduler,
     )
 
 
@@ -836,6 +929,36 @@ def _contact_magnitude(logs) -> np.ndarray:
     return np.linalg.norm(logs["contact"].data(), axis=0)
 
 
+def contact_after_session(scenario: Ur10AssemblyScenario, passes_run: int):
+    """``scenario`` with the contact stiffness a session of ``passes_run``
+    guided passes ended on (stiffened if its jump's pass started)."""
+    if (
+        scenario.stiffness_jump_factor == 1.0
+        or passes_run < scenario.stiffness_jump_pass
+    ):
+        return scenario
+    return dataclasses.replace(
+        scenario,
+        contact_stiffness=scenario.contact_stiffness * scenario.stiffness_jump_factor,
+        stiffness_jump_factor=1.0,
+    )
+
+
+def stiffen_contact(station: Ur10Station, run, scenario: Ur10AssemblyScenario):
+    """The housing and the part take ``stiffness_jump_factor`` times their
+    point stiffness in the running simulation (1: nothing changes)."""
+    if scenario.stiffness_jump_factor == 1.0:
+        return
+    scene_graph = station.scene_graph
+    set_point_stiffness(
+        scene_graph,
+        scene_graph.GetMyMutableContextFromRoot(run.root),
+        station.plant.get_source_id(),
+        (*station.housing.collision_geometry_ids, station.part_geometry_id),
+        scenario.contact_stiffness * scenario.stiffness_jump_factor,
+    )
+
+
 def _depth(station: Ur10Station, logs, when: float) -> float:
     """Depth of E (the part's tip) below the bore's entry at ``when`` [m]."""
     times = logs["p_WT"].sample_times()
@@ -884,6 +1007,12 @@ def run_ur10_assembly(
     if not scenario.contact_learns_orientation:
         K_contact[3:] = 0.0
     nu_port = station.stack.GetOutputPort("nu")
+    if station.scheduler is not None:
+        scheduler_context = station.scheduler.GetMyContextFromRoot(run.root)
+        scheduler_port = {
+            name: station.scheduler.GetOutputPort(name)
+            for name in ("K_l", "phase_gains")
+        }
     station.operator.TakeHold(run.operator_context, run.progress())
     watch = LegProgress(
         progress,
@@ -893,15 +1022,28 @@ def run_ur10_assembly(
         start_time=run.time,
     )
     session_end = attempt["end"] + scenario.max_session_time
+    stiffened = []
 
     def advance(dt):
         # The paper's wrist button (free-space gain until the release
         # progress, the contact gain after it), the gain following |nu|,
         # set every gain_period_s.
         stop = run.time + dt
+        # The contact stiffens when the operator starts the jump's pass.
+        if not stiffened and station.pass_of_leg[run.leg()] + 1 >= (
+            scenario.stiffness_jump_pass
+        ):
+            stiffened.append(run.time)
+            stiffen_contact(station, run, scenario)
         while run.time < stop - 1e-9:
             nu = nu_port.Eval(run.stack_context)[0]
             K = scheduled_gain(K_free, K_contact, run.progress(), nu, scenario)
+            if station.scheduler is not None:
+                K[:3] = scheduler_port["K_l"].Eval(scheduler_context)[0]
+                station.stack.SetPhaseGains(
+                    run.stack_context,
+                    *scheduler_port["phase_gains"].Eval(scheduler_context),
+                )
             station.stack.SetGain(run.stack_context, K)
             run.simulator.AdvanceTo(min(run.time + scenario.gain_period_s, stop))
 
@@ -943,7 +1085,10 @@ def run_ur10_assembly(
     metrics["passes"] = pass_metrics(snapshots, station.target, attempt["end"], between)
     metrics["passes"][0]["lateral_error_m"] = lateral_errors(dmp, station)
 
-    replay, replay_logs = replay_policy(refined, scenario, target_for=dmp)
+    # The replay meets the contact the session ended on.
+    replay, replay_logs = replay_policy(
+        refined, contact_after_session(scenario, bool(stiffened)), target_for=dmp
+    )
     metrics["final_replay"] = replay
     metrics["simulation"] = simulation_metrics(
         session_end + replay["duration_s"], session_wall + replay["wall_s"]

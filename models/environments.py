@@ -44,6 +44,7 @@ from pydrake.geometry import (
     GeometryId,
     InMemoryMesh,
     ProximityProperties,
+    RoleAssign,
     SceneGraphInspector,
 )
 from pydrake.math import RigidTransform, RotationMatrix
@@ -169,6 +170,27 @@ def point_contact_stiffness(
             "has no point_contact_stiffness"
         )
     return float(properties.GetProperty("material", "point_contact_stiffness"))
+
+
+def set_point_stiffness(
+    scene_graph, context, source_id, geometry_ids, stiffness: float
+) -> None:
+    """Give ``geometry_ids`` the ``point_contact_stiffness`` ``stiffness``
+    [N/m] in ``scene_graph``'s ``context`` (their other properties kept).
+
+    The plant reads contact properties from the context at every step, so
+    this changes a running simulation's contact (a stiffness jump) without
+    rebuilding it.  ``source_id`` is the registering source's (the plant's
+    ``get_source_id()``).
+    """
+    stiffness = positive_finite("stiffness", stiffness)
+    inspector = scene_graph.model_inspector()
+    for geometry_id in geometry_ids:
+        properties = ProximityProperties(inspector.GetProximityProperties(geometry_id))
+        properties.UpdateProperty("material", "point_contact_stiffness", stiffness)
+        scene_graph.AssignRole(
+            context, source_id, geometry_id, properties, RoleAssign.kReplace
+        )
 
 
 def effective_stiffness_between(

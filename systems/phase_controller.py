@@ -142,6 +142,15 @@ class PhaseControllerParams:
                 raise ValueError(f"{field.name} must be >= 0, got {value!r}")
             object.__setattr__(self, field.name, float(value))
 
+    def as_array(self) -> list[float]:
+        """The fields in their order (:data:`PHASE_PARAMETER_NAMES`): the
+        numeric parameter of a stack and the compiled tick's array."""
+        return [getattr(self, name) for name in PHASE_PARAMETER_NAMES]
+
+
+PHASE_PARAMETER_NAMES = tuple(f.name for f in fields(PhaseControllerParams))
+"""The fields of :class:`PhaseControllerParams`, in order."""
+
 
 def soft_threshold(x: float, deadband: float) -> float:
     """sign(x) max(|x| - deadband, 0): zero inside the deadband, continuous.
@@ -393,6 +402,7 @@ class PhaseController(LeafSystem):
 __all__ = [
     "MODES",
     "MODE_INPUTS",
+    "PHASE_PARAMETER_NAMES",
     "PhaseController",
     "PhaseControllerParams",
     "commanded_speed",

@@ -44,10 +44,11 @@ differ), and the rare resynchronisation at a turn still runs in Python
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from kinrefine.systems.cdmp import IDX, STATE_SIZE, CartesianDmp, StepWeights
 from kinrefine.systems.cdmp_system import DEFAULT_TIME_STEP
@@ -71,10 +72,14 @@ from kinrefine.systems.frenet_serret import (
 from kinrefine.systems.phase_controller import (
     MODE_INPUTS,
     MODES,
+    PHASE_PARAMETER_NAMES,
     PhaseControllerParams,
     commanded_speed,
 )
 from kinrefine.systems.rls_learner import LearnerGain, RlsCore, RlsParams
+
+PHASE_K1 = PHASE_PARAMETER_NAMES.index("k1")
+PHASE_K2 = PHASE_PARAMETER_NAMES.index("k2")
 
 try:
     from kinrefine.systems import stack_kernel
@@ -257,6 +262,13 @@ class RefinementStack(LearnerGain, LeafSystem):
         )
         self.DeclareDiscreteState(initial)
         self._declare_gain(rls_params.K_l, gain_input)
+        # eq (18)'s gains and limits are a numeric parameter too: a schedule
+        # (systems.gain_scheduler.PhaseSchedule) lowers k1, k2 in contact
+        # without rebuilding the stack.
+        self._phase_parameter = self.DeclareNumericParameter(
+            BasicVector(phase_params.as_array())
+        )
+        self._phase_cache = (self._phase_params.k1, self._phase_params.k2)
         self._backend = backend
         if backend == "numba":
             self._prepare_kernel(rls_params, phase_mode, displacement, initial)
@@ -339,6 +351,31 @@ class RefinementStack(LearnerGain, LeafSystem):
         """What runs the tick: "numba" or "python"."""
         return self._backend
 
+    def SetPhaseGains(self, context, k1: float, k2: float) -> None:
+        """Set eq (18)'s k1 [1/N] and k2 [1/(N m)] in ``context`` (>= 0)."""
+        for name, value in (("k1", k1), ("k2", k2)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        values = context.get_mutable_numeric_parameter(self._phase_parameter)
+        values.SetAtIndex(PHASE_K1, float(k1))
+        values.SetAtIndex(PHASE_K2, float(k2))
+
+    def GetPhaseGains(self, context) -> tuple[float, float]:
+        """(k1, k2) of eq (18) in ``context``."""
+        values = context.get_numeric_parameter(self._phase_parameter).value()
+        return float(values[PHASE_K1]), float(values[PHASE_K2])
+
+    def _phase_params_in(self, context) -> PhaseControllerParams:
+        # The Python tick needs the dataclass; rebuild it only when a
+        # schedule has changed the gains.
+        gains = self.GetPhaseGains(context)
+        if gains != self._phase_cache:
+            self._phase_cache = gains
+            self._phase_params_current = dataclasses.replace(
+                self._phase_params, k1=gains[0], k2=gains[1]
+            )
+        return getattr(self, "_phase_params_current", self._phase_params)
+
     def refined_policy(self, context) -> CartesianDmp:
         """The refined policy in ``context`` (:meth:`RlsCore.refined_policy`)."""
         return self._learner.refined_policy(self._learner_state(context))
@@ -410,7 +447,9 @@ class RefinementStack(LearnerGain, LeafSystem):
         phase_values = checked_values(
             [values[name] for name in self._phase_inputs], self._phase_quaternions
         )
-        nu = commanded_speed(self._mode, phase_values, self._phase_params, direction)
+        nu = commanded_speed(
+            self._mode, phase_values, self._phase_params_in(context), direction
+        )
         displacement_values = checked_values(
             [values[name] for name in self._displacement_inputs],
             self._displacement_quaternions,
@@ -473,7 +512,12 @@ class RefinementStack(LearnerGain, LeafSystem):
             np.array(dmp._neg_h),
             self._cdmp_params,
             self._frame_params,
-            stack_kernel.phase_parameters(self._phase_params),
+        )
+        # The phase parameters come from the context at each tick (read-only
+        # there, as here: numba compiles one specialisation for both).
+        phase = stack_kernel.phase_parameters(self._phase_params)
+        phase.setflags(write=False)
+        self._kernel_tail = (
             stack_kernel.rls_parameters(rls_params, dmp, self._time_step),
             stack_kernel.MODE_CODES[phase_mode],
             stack_kernel.VARIANT_CODES[displacement],
@@ -482,7 +526,7 @@ class RefinementStack(LearnerGain, LeafSystem):
             initial,
             initial[self._last_finite].reshape(2, self._half),
             np.asarray(rls_params.K_l),
-            self._kernel_args,
+            (*self._kernel_args, phase, *self._kernel_tail),
         )
 
     def _update_compiled(self, context, discrete_state):
@@ -497,8 +541,15 @@ class RefinementStack(LearnerGain, LeafSystem):
         # The last finite weights (row 0 forward, 1 reverse) are a view of
         # the new state, which the kernel updates in place.
         last_finite = new[self._last_finite].reshape(2, self._half)
+        phase = context.get_numeric_parameter(self._phase_parameter).value()
         flag = stack_kernel.stack_tick(
-            new, *inputs, K_l, last_finite, *self._kernel_args
+            new,
+            *inputs,
+            K_l,
+            last_finite,
+            *self._kernel_args,
+            phase,
+            *self._kernel_tail,
         )
         if flag == stack_kernel.TICK_SWITCH:
             # A turn: the kernel left the learner's state as it was; the

@@ -139,20 +139,7 @@ def frame_parameters(
 
 def phase_parameters(params: PhaseControllerParams) -> np.ndarray:
     """The gains, deadbands and limits of eqs (18) and (23) as an array."""
-    return np.array(
-        (
-            params.k1,
-            params.k2,
-            params.force_deadband,
-            params.torque_deadband,
-            params.k3,
-            params.k4,
-            params.position_deadband,
-            params.rotation_deadband,
-            params.nu_max,
-            params.reversal_threshold,
-        )
-    )
+    return np.array(params.as_array())
 
 
 def rls_parameters(

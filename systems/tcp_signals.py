@@ -15,6 +15,8 @@ tool frame T, the tool's E (:mod:`kinrefine.models.tools`):
   feeds it to eq (22) as it is.  The tool's inertial load stays in (a
   sensor cannot tell it apart): 0.19 kg at the path's 1-2 m/s^2 is < 0.4 N,
   below the phase controller's 1 N deadband.
+* :class:`ForceInWorld`: the force part of F_T expressed in W, R_WT f_T
+  (the gain scheduler's estimator pairs it with p_WT).
 * :class:`ContactForceOnBody`: the total point-contact force the
   environment applies to one body, in W, from the plant's contact results:
   the true contact force, for metrics and the stability criterion (the
@@ -27,8 +29,9 @@ The shift of :func:`wrench_at_point` is the rigid-body one: a wrench
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
@@ -87,6 +90,36 @@ class SensorWrenchAtTcp(LeafSystem):
                 wrench_at_point(self._F_S.Eval(context), self._X_SE)
             ),
         )
+
+
+class ForceInWorld(LeafSystem):
+    """f_W = R_WT f_T, the force of a wrench at the TCP expressed in W.
+
+    .. pydrake_system::
+
+        name: ForceInWorld
+        input_ports:
+        - F_T
+        - quaternion_WT
+        output_ports:
+        - f_W
+
+    Ports:
+        F_T: (6,) [tau; f] about E, in E (:class:`SensorWrenchAtTcp`).
+        quaternion_WT: (4,) R_WT (w, x, y, z), unit.
+        f_W: (3,) the force in W [N].
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._F_T = self.DeclareVectorInputPort("F_T", 6)
+        self._q_WT = self.DeclareVectorInputPort("quaternion_WT", 4)
+        self.DeclareVectorOutputPort("f_W", 3, self._calc)
+
+    def _calc(self, context, output):
+        w, x, y, z = self._q_WT.Eval(context)
+        R_WT = RotationMatrix(Quaternion(w, x, y, z)).matrix()
+        output.SetFromVector(R_WT @ self._F_T.Eval(context)[3:])
 
 
 class TcpVelocity(LeafSystem):

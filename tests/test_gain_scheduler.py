@@ -15,6 +15,8 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from kinrefine.analysis.admittance_loop import DEFAULT_RLS_GAIN, AdmittanceLoopParams
+from kinrefine.analysis.phase_loop import critical_gain as phase_critical_gain
+from kinrefine.analysis.phase_loop import loop_model, ur10_tangent
 from kinrefine.analysis.stability import (
     critical_gain,
     critical_gain_closed_form,
@@ -24,13 +26,16 @@ from kinrefine.analysis.stability import (
 from kinrefine.systems.gain_scheduler import (
     GainScheduler,
     GainSchedulerParams,
+    LearningBound,
     LoopModel,
+    PhaseSchedule,
     critical_gain_estimate,
     estimator_step,
     initial_estimator_state,
     scheduled_gain,
     stiffness_estimate,
 )
+from kinrefine.systems.phase_bound import PhaseLoopModel, delayed_crossing_gain
 
 
 @pytest.fixture(scope="module")
@@ -171,3 +176,118 @@ def test_scheduled_gain_survives_a_tenfold_stiffening(params):
     assert scheduled.settling_time(6.0, 12.0) < 1.2 * runs["safe"].settling_time(
         6.0, 12.0
     )
+
+
+# ------------------------------------------ the recalibrated schedule
+def test_learning_bound_interpolates_in_log_log_and_stays_safe_outside():
+    bound = LearningBound(k_env=(1e2, 1e4), K_l=(10.0, 0.01), nu_ref=0.5)
+    # At the knots exactly; between them a straight line in log-log (the
+    # geometric mean at the geometric middle).
+    assert bound(1e2, 0.5) == 10.0
+    assert bound(1e4, 0.5) == pytest.approx(0.01, rel=1e-12)
+    assert bound(1e3, 0.5) == pytest.approx(math.sqrt(10.0 * 0.01), rel=1e-12)
+    # Below the grid the first value (K_l* falls with k_env: safe); above it
+    # a 1 / k_env fall.
+    assert bound(1.0, 0.5) == 10.0
+    assert bound(1e5, 0.5) == pytest.approx(0.001, rel=1e-12)
+    # nu: proportional below nu_ref (K_l* grows like nu^0.6: safe), held
+    # above it, 0 at rest.
+    assert bound(1e2, 0.25) == pytest.approx(5.0, rel=1e-12)
+    assert bound(1e2, -2.0) == 10.0
+    assert bound(1e2, 0.0) == 0.0
+    for bad, match in (
+        ({"k_env": (1e2, 1e2), "K_l": (1.0, 1.0)}, "increasing"),
+        ({"k_env": (1e2,), "K_l": (1.0, 2.0)}, "equally long"),
+        ({"k_env": (1e2,), "K_l": (0.0,)}, "K_l"),
+        ({"k_env": (1e2,), "K_l": (1.0,), "nu_ref": float("nan")}, "nu_ref"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            LearningBound(**bad)
+
+
+def test_phase_bound_is_the_phase_loops_closed_form_and_near_its_eigenvalues():
+    # The closed form the scheduler keeps under is the analysis' own (one
+    # source); against the sampled model's exact k1* it is within 25 % on
+    # 1e3-1e7 N/m (docs/stability_phase.md: 3-23 %).
+    for k_env in (1e3, 1e4, 1e5, 1e6, 1e7):
+        params = ur10_tangent(k_env)
+        closed = delayed_crossing_gain(k_env, loop_model(params))
+        assert closed == pytest.approx(phase_critical_gain(params), rel=0.25)
+    model = loop_model(ur10_tangent())
+    assert delayed_crossing_gain(0.0, model) == math.inf
+    with pytest.raises(ValueError, match="k_env"):
+        delayed_crossing_gain(-1.0, model)
+    with pytest.raises(ValueError, match="loop_delay_ticks"):
+        PhaseLoopModel(
+            k_robot=1.0, c_robot=1.0, mass=1.0, path_speed=1.0, loop_delay_ticks=0
+        )
+
+
+def test_phase_schedule_keeps_free_space_gains_and_halves_k1_star_in_contact():
+    model = loop_model(ur10_tangent())
+    schedule = PhaseSchedule(model, margin=0.5, k1_max=0.03, k2_max=0.2)
+    # The hand (800 N/m): k1* is far above the operator's k1, nothing changes.
+    assert schedule.gains(800.0) == (0.03, 0.2)
+    # A rigid contact: half the bound, k2 lowered in the same ratio.
+    k1_star = delayed_crossing_gain(1e6, model)
+    assert 0.5 * k1_star < 0.03
+    k1, k2 = schedule.gains(1e6)
+    assert k1 == pytest.approx(0.5 * k1_star, rel=1e-12)
+    assert k2 == pytest.approx(0.2 * k1 / 0.03, rel=1e-12)
+    with pytest.raises(ValueError, match="margin"):
+        PhaseSchedule(model, margin=1.0)
+
+
+def test_three_dimensional_estimator_finds_the_stiffness_along_the_motion():
+    # A spring of 3e4 N/m about an unknown rest point, moved along a
+    # direction that is not an axis: dx . dF / |dx|^2 = -k exactly.
+    params = GainSchedulerParams(dimension=3, dead_zone=1e-6, forgetting=0.9)
+    rest = np.array((0.3, -0.1, 0.2))
+    direction = np.array((1.0, 2.0, -2.0)) / 3.0
+    state = initial_estimator_state(params)
+    for step in range(40):
+        x = rest + 1e-4 * step * direction
+        state = estimator_step(state, x, -3e4 * (x - rest), params)
+    # The prior's weight (0.1 dead_zone^2 at 1e5 N/m) forgotten by 0.9^39.
+    assert stiffness_estimate(state, params) == pytest.approx(3e4, rel=1e-6)
+
+
+def test_leaf_system_outputs_the_phase_gains():
+    model = loop_model(ur10_tangent())
+    params = GainSchedulerParams(
+        dimension=3,
+        phase=PhaseSchedule(model, k1_max=0.03, k2_max=0.2),
+        learning_bound=LearningBound(k_env=(1e2, 1e6), K_l=(1.0, 1e-3)),
+        initial_stiffness=1e6,
+    )
+    builder = DiagramBuilder()
+    scheduler = builder.AddSystem(GainScheduler(params))
+    for name, value in (("F", np.zeros(3)), ("x", np.zeros(3)), ("nu", [1.0])):
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(), scheduler.GetInputPort(name))
+    diagram = builder.Build()
+    context = scheduler.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    # Before any motion the estimate is the (stiff) prior.
+    k1, k2 = scheduler.GetOutputPort("phase_gains").Eval(context)
+    assert (k1, k2) == pytest.approx(params.phase.gains(1e6), rel=1e-12)
+    assert scheduler.GetOutputPort("K_l").Eval(context)[0] == pytest.approx(
+        params.margin * 1e-3, rel=1e-12
+    )
+    with pytest.raises(ValueError, match="dimension"):
+        GainSchedulerParams(dimension=2)
+
+
+def test_pass_fraction_caps_the_gain_where_passes_stop_converging():
+    bound = LearningBound(k_env=(1e2, 1e6), K_l=(100.0, 1e-4))
+    params = GainSchedulerParams(margin=0.5, learning_bound=bound, pass_fraction=0.5)
+    gains = params.model.gains
+    # At the hand the within-pass bound allows more than passes converge
+    # under: the cap, kappa 0.5 against the estimate, times min(|nu|, 1).
+    cap = gains.alpha_z * gains.beta_z * 0.5 / 800.0
+    assert scheduled_gain(800.0, 0.5, params) == pytest.approx(0.5 * cap, rel=1e-12)
+    assert scheduled_gain(800.0, 3.0, params) == pytest.approx(cap, rel=1e-12)
+    # Where the within-pass bound is the smaller, it binds.
+    uncapped = replace(params, pass_fraction=None)
+    assert scheduled_gain(1e6, 1.0, params) == scheduled_gain(1e6, 1.0, uncapped)
+    with pytest.raises(ValueError, match="pass_fraction"):
+        replace(params, pass_fraction=0.0)

@@ -233,3 +233,57 @@ def test_the_gain_port_replaces_the_parameter(dmp, backend):
     # A bad gain (NaN, negative) learns nothing either, and no NaN gets in.
     for bad in ((np.nan,) * 6, (-1.0,) * 6):
         np.testing.assert_array_equal(_gain_port_session(dmp, bad, backend), initial)
+
+
+def _pushed_nu(dmp, backend, phase_gains=None):
+    """nu of the first ticks under a constant push of 3 N along each axis,
+    eq (18)'s gains set in the context first if given (two ticks: the
+    tangent is still the initial frame's, the same in every run)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    builder = DiagramBuilder()
+    stack = builder.AddSystem(
+        RefinementStack(
+            dmp,
+            phase_mode="wrench",
+            displacement="d",
+            rls_params=RlsParams(K_l=(0.0,) * 6),
+            backend=backend,
+        )
+    )
+    initial = dmp.initial_state()
+    q_WT = builder.AddSystem(ConstantVectorSource(initial[6:10]))
+    builder.Connect(q_WT.get_output_port(), stack.GetInputPort("quaternion_WT"))
+    p_WT = builder.AddSystem(ConstantVectorSource(initial[0:3]))
+    builder.Connect(p_WT.get_output_port(), stack.GetInputPort("p_WT"))
+    F_T = builder.AddSystem(ConstantVectorSource(np.array((0, 0, 0, 3.0, 3.0, 3.0))))
+    builder.Connect(F_T.get_output_port(), stack.GetInputPort("F_T"))
+    simulator = Simulator(builder.Build())
+    context = stack.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    if phase_gains is not None:
+        stack.SetPhaseGains(context, *phase_gains)
+    simulator.AdvanceTo(0.002)
+    return stack.GetOutputPort("nu").Eval(context)[0], stack.GetPhaseGains(context)
+
+
+@pytest.mark.parametrize(
+    "backend",
+    ["python", pytest.param("numba", marks=pytest.mark.slow)]
+    if refinement_stack.stack_kernel
+    else ["python"],
+)
+def test_phase_gains_are_a_context_parameter(dmp, backend):
+    nu_default, gains = _pushed_nu(dmp, backend)
+    assert gains == (0.1, 1.0)
+    nu_low, gains_low = _pushed_nu(dmp, backend, (0.025, 0.25))
+    assert gains_low == (0.025, 0.25)
+    # eq (18) is linear in k1 beyond the deadband and the torque is 0: a
+    # quarter of k1 is a quarter of nu (to round-off of the same arithmetic).
+    assert abs(nu_default) > 0.05
+    assert nu_low == pytest.approx(0.25 * nu_default, rel=1e-12)
+    with pytest.raises(ValueError, match="k1"):
+        _pushed_nu(dmp, backend, (float("nan"), 0.1))
+    with pytest.raises(ValueError, match="k2"):
+        _pushed_nu(dmp, backend, (0.1, -1.0))

@@ -57,6 +57,13 @@ ur10-assembly:
   contact_gain_follows_nu: false # likewise beyond the release
   contact_learns_orientation: true # learn d' rotation beyond the release too
   gain_period_s: 0.01            # how often the session sets K_l [s]
+  # button: the two K_l above and fixed k1, k2 (the paper's wrist button);
+  # estimated: K_l and k1, k2 from the contact's estimated stiffness
+  # (kinrefine.diagrams.ur10_gain_schedule).
+  gain_schedule: button
+  schedule_margin: 0.5           # K_l / K_l* and k1 / k1* when estimated, (0, 1)
+  stiffness_jump_factor: 1.0     # housing and part stiffen by this, 1: never
+  stiffness_jump_pass: 3         # at the start of this guided pass (>= 1)
   # The simulated operator's hand
   # (kinrefine.systems.human_operator.OperatorParams).
   operator:
