@@ -488,3 +488,34 @@ def test_path_parameter_and_stiffness_lookups_are_checked():
     )
     with pytest.raises(ValueError, match="point_contact_stiffness"):
         environments.point_contact_stiffness(scene_graph.model_inspector(), bare)
+
+
+def test_set_point_stiffness_changes_the_running_contact_only():
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=1e-3)
+    geometry_id = plant.RegisterCollisionGeometry(
+        plant.world_body(),
+        RigidTransform(),
+        Box(0.1, 0.1, 0.1),
+        "block",
+        environments.contact_properties(1e4, 2.0, 0.5),
+    )
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    scene_graph_context = scene_graph.GetMyMutableContextFromRoot(context)
+    environments.set_point_stiffness(
+        scene_graph, scene_graph_context, plant.get_source_id(), [geometry_id], 1e5
+    )
+    query = scene_graph.get_query_output_port().Eval(scene_graph_context)
+    in_context = query.inspector().GetProximityProperties(geometry_id)
+    # The context's copy has the new stiffness and keeps the rest; the
+    # model (and so a fresh context) keeps the old one.
+    assert in_context.GetProperty("material", "point_contact_stiffness") == 1e5
+    assert in_context.GetProperty("material", "hunt_crossley_dissipation") == 2.0
+    model = scene_graph.model_inspector().GetProximityProperties(geometry_id)
+    assert model.GetProperty("material", "point_contact_stiffness") == 1e4
+    with pytest.raises(ValueError, match="stiffness"):
+        environments.set_point_stiffness(
+            scene_graph, scene_graph_context, plant.get_source_id(), [geometry_id], 0.0
+        )

@@ -82,3 +82,13 @@ def test_rim_press_through_a_tenfold_stiffening(policy):
     else:
         assert after["oscillating"]
         assert after["reversal_rate"] > 20.0
+
+
+def test_the_replay_meets_the_contact_the_session_ended_on():
+    base = ur10_assembly.Ur10AssemblyScenario()
+    assert ur10_assembly.contact_after_session(base, True) is base
+    jumping = dataclasses.replace(base, stiffness_jump_factor=10.0)
+    assert ur10_assembly.contact_after_session(jumping, False) is jumping
+    after = ur10_assembly.contact_after_session(jumping, True)
+    assert after.contact_stiffness == 10.0 * base.contact_stiffness
+    assert after.stiffness_jump_factor == 1.0
