@@ -929,13 +929,10 @@ def _contact_magnitude(logs) -> np.ndarray:
     return np.linalg.norm(logs["contact"].data(), axis=0)
 
 
-def contact_after_session(scenario: Ur10AssemblyScenario, passes_run: int):
-    """``scenario`` with the contact stiffness a session of ``passes_run``
-    guided passes ended on (stiffened if its jump's pass started)."""
-    if (
-        scenario.stiffness_jump_factor == 1.0
-        or passes_run < scenario.stiffness_jump_pass
-    ):
+def contact_after_session(scenario: Ur10AssemblyScenario, stiffened: bool):
+    """``scenario`` with the contact stiffness its session ended on (the
+    jump's, if the session ``stiffened``)."""
+    if scenario.stiffness_jump_factor == 1.0 or not stiffened:
         return scenario
     return dataclasses.replace(
         scenario,
