@@ -110,6 +110,7 @@ from kinrefine.systems.free_body_impedance import ImpedanceGains
 from kinrefine.systems.fs_impedance import FsImpedanceController
 from kinrefine.systems.ft_sensor import FtSensorOptions, WristForceTorqueSensor
 from kinrefine.systems.human_operator import Leg, OperatorParams, TargetPath
+from kinrefine.systems.operator_perception import OperatorPerception
 from kinrefine.systems.phase_controller import PhaseControllerParams
 from kinrefine.systems.rls_learner import REGRESSORS, RlsParams, displacement_gain
 
@@ -226,7 +227,11 @@ class PandaPihScenario:
     displacement: str = "d"
     operator: OperatorParams = field(
         default_factory=lambda: OperatorParams(
-            tolerance=0.003, patience=2.0, rotational_stiffness=30.0
+            tolerance=0.003,
+            patience=2.0,
+            rotational_stiffness=30.0,
+            # In the hole the walls guide the peg, not the operator's eye.
+            perception=OperatorPerception(contact=[[0.88, 1.0]]),
         )
     )
     operator_feels_tangent: bool = False

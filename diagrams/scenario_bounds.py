@@ -49,6 +49,39 @@ BOUNDS = (
         "(the scenarios' hands: 10-30 N m/rad)",
     ),
     Bound(
+        r"perception\.(bias_mm|noise_mm)",
+        0.0,
+        50.0,
+        "mm",
+        "the error of the operator's visual estimate of the path: a person "
+        "sees a tool 5 cm off the path at arm's length (the default 2 mm is "
+        "a visual estimate's few millimetres)",
+    ),
+    Bound(
+        r"perception\.correlation",
+        0.005,
+        10.0,
+        "progress",
+        "below 0.005 (25 ms of a 5 s pass) the error would change faster than "
+        "the hand reacts (0.15 s) and than its 2001-point grid resolves; above "
+        "10 it is a second bias",
+    ),
+    Bound(
+        r"perception\.seed",
+        0,
+        2**63 - 1,
+        "",
+        "a seed of numpy's generator, stored as YAML's 64-bit integer",
+    ),
+    Bound(
+        r"perception\.(contact|contact_scale)",
+        0.0,
+        1.0,
+        "",
+        "contact intervals are progress in [0, 1]; contact_scale is the "
+        "fraction of the visual error left there",
+    ),
+    Bound(
         r"push_gain",
         0.0,
         5e3,

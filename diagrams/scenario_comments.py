@@ -69,6 +69,19 @@ OPERATOR = {
     "max_correction_force": "[N]",
     "max_correction_torque": "[N m]",
     "anticipate": "pull anchored at the robot's progress",
+    "perception": (
+        "What the operator sees of the intended path (kinrefine.systems."
+        "operator_perception.OperatorPerception): the hand pulls toward the "
+        "intended path moved by a bias and a slowly varying error; 0 and 0: "
+        "the exact path.",
+        None,
+    ),
+    "perception.bias_mm": "fixed offset, seeded direction [mm]",
+    "perception.noise_mm": "RMS along the path, per axis [mm]",
+    "perception.correlation": "its correlation length [progress]",
+    "perception.seed": "seed of the bias direction and the noise",
+    "perception.contact": "[start, end] progress where contact guides",
+    "perception.contact_scale": "visual error left in contact, [0, 1]",
 }
 """kinrefine.systems.human_operator.OperatorParams."""
 

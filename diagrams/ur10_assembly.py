@@ -124,6 +124,7 @@ from kinrefine.systems.human_operator import (
     OperatorParams,
     TargetPath,
 )
+from kinrefine.systems.operator_perception import OperatorPerception
 from kinrefine.systems.phase_controller import PhaseControllerParams
 from kinrefine.systems.rls_learner import RlsParams, wrench_gain
 from kinrefine.systems.stiff_arm import StiffArmParams, make_stiff_arm, tcp_compliance
@@ -250,7 +251,15 @@ class Ur10AssemblyScenario:
     stiffness_jump_factor: float = 1.0
     stiffness_jump_pass: int = 3
     operator: OperatorParams = field(
-        default_factory=lambda: OperatorParams(tolerance=0.003, patience=2.0)
+        default_factory=lambda: OperatorParams(
+            tolerance=0.003,
+            patience=2.0,
+            # 25 N at the largest lead: 20 N barely clears the reversal
+            # threshold (17.7 N along t_p), which a perceived chord misses.
+            push_gain=250.0,
+            # Beyond the button's release the bore guides the part.
+            perception=OperatorPerception(contact=[[0.87, 1.0]]),
+        )
     )
     phase_controller: PhaseControllerParams = field(
         default_factory=lambda: PhaseControllerParams(

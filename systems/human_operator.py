@@ -5,8 +5,10 @@ along the stored policy (the tangential force sets nu, eq 18) and displace it
 where it is wrong (the normal-plane displacement d, eqs 21-24, is what the
 recursive learner absorbs).  This module stands in for that operator in
 simulation: a hand that holds the tool with a spring-damper and pulls it
-toward the pose the operator *intends*, moving that intended pose along the
-path at its own pace.
+toward the pose the operator *intends*, as they perceive it (a visual
+estimate with a bias and a slowly varying error, exact where a contact
+guides the tool: :mod:`kinrefine.systems.operator_perception`), moving that
+pose along the path at its own pace.
 
 * :class:`TargetPath`: the intended path, a pose for every progress in
   [0, 1] (progress = t / tau of the policy, the CDMP's ``progress`` output).
@@ -57,6 +59,7 @@ from kinrefine.models.quaternions import (
 )
 from kinrefine.models.validation import as_array, check_strictly_increasing, finite
 from kinrefine.systems.cdmp import CdmpRollout, unit_quaternions
+from kinrefine.systems.operator_perception import OperatorPerception, perceived_path
 from kinrefine.systems.station_backend import kernels, resolve_backend
 
 station_kernels = kernels()
@@ -421,6 +424,11 @@ class OperatorParams:
       between the grip and the tool origin (chosen).
     * ``max_lead``, ``tolerance``, ``turn_pause``, ``patience``: task
       choices (see the module docstring).
+    * ``perception``: the error of the operator's visual estimate of the
+      intended path, 2 mm bias and 2 mm RMS noise by default
+      (:class:`~kinrefine.systems.operator_perception.OperatorPerception`,
+      whose documentation gives the reasons);
+      ``OperatorPerception.exact()`` is the operator who knows the path.
     * ``correction_time`` (off, 0, by default): a person steering a tool
       onto a line they see does not stop at the force their arm's
       stiffness gives; they push until the tool is there.  In manual
@@ -472,6 +480,8 @@ class OperatorParams:
         correction_leak_time: T_leak, the correction's forgetting [s], > 0.
         max_correction_force: bound of |c_F| [N], >= 0.
         max_correction_torque: bound of |c_M| [N m], >= 0.
+        perception: what the operator sees of the target: the hand pulls
+            toward the perceived path, not the intended one.
         anticipate: anchor the pull at the robot's current progress (True)
             or at its progress one reaction delay ago (False).  A person
             steering a tool along a visible path anticipates its smooth
@@ -502,6 +512,7 @@ class OperatorParams:
     max_correction_force: float = 20.0
     max_correction_torque: float = 1.0
     anticipate: bool = True
+    perception: OperatorPerception = field(default_factory=OperatorPerception)
 
     def __post_init__(self):
         self.validate()
@@ -543,6 +554,15 @@ class OperatorParams:
         seed = self.noise_seed
         if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
             raise ValueError(f"noise_seed must be a non-negative integer, got {seed!r}")
+        if not isinstance(self.perception, OperatorPerception):
+            raise ValueError(
+                "perception must be an OperatorPerception, got "
+                f"{type(self.perception).__name__}"
+            )
+        try:
+            self.perception.validate()
+        except ValueError as error:
+            raise ValueError(f"perception.{error}") from None
 
 
 # ------------------------------------------------------------- the law
@@ -643,8 +663,9 @@ class HumanOperator(LeafSystem):
     observed progress is within ``tolerance`` of ``to`` (or ``patience``
     seconds after the hand arrived there); the next leg starts after
     ``turn_pause``; after the last leg the hand lets go.  Meanwhile the hand
-    pulls the tool toward the target pose at the observed progress, in the
-    plane normal to the path (:func:`hand_wrench`), pushes it along the path
+    pulls the tool toward the target pose at the observed progress, as the
+    operator perceives it (``params.perception``), in the plane normal to
+    the path (:func:`hand_wrench`), pushes it along the path
     by its lead (``push_gain``), and adds low-pass force and torque noise.  See the
     module docstring for the decisions behind each rule.
 
@@ -702,7 +723,8 @@ class HumanOperator(LeafSystem):
     ):
         """
         Args:
-            target: the path the operator intends.
+            target: the path the operator intends; the hand pulls toward it
+                as ``params.perception`` perceives it.
             plan: the legs of the pass, in order (validated and copied).
             params: the hand; defaults to ``OperatorParams()``.
             time_step: update period [s], positive.
@@ -742,7 +764,10 @@ class HumanOperator(LeafSystem):
             raise ValueError(
                 f"initial_progress must be within [0, 1], got {initial_progress!r}"
             )
-        self._target = target
+        # The hand pulls toward the path as the operator perceives it; the
+        # intended one is kept for the accessor (what metrics compare with).
+        self._intended = target
+        self._target = perceived_path(target, params.perception)
         self._time_step = time_step
         self._push_gain = float(params.push_gain)
         self._anticipate = bool(params.anticipate)
@@ -869,6 +894,14 @@ class HumanOperator(LeafSystem):
 
     @property
     def target(self) -> TargetPath:
+        """The intended path (as given)."""
+        return self._intended
+
+    @property
+    def perceived_target(self) -> TargetPath:
+        """The path the hand pulls toward: the intended one as the operator
+        perceives it (``params.perception``); the intended one itself when
+        the perception is exact."""
         return self._target
 
     @property

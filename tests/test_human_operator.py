@@ -29,9 +29,16 @@ from kinrefine.systems.human_operator import (
     hand_wrench,
     validate_plan,
 )
+from kinrefine.systems.operator_perception import OperatorPerception
 
 DT = 1e-3
-QUIET = {"force_noise_std": 0.0, "torque_noise_std": 0.0}
+# No tremor, and the exact path (the law is checked against the intended
+# path; tests/test_operator_perception.py checks the perceived one).
+QUIET = {
+    "force_noise_std": 0.0,
+    "torque_noise_std": 0.0,
+    "perception": OperatorPerception.exact(),
+}
 # These tests set the delayed observation directly: anchor the pull there.
 DELAYED = {"anticipate": False}
 # 90 deg about world z over the path: slerp has a closed form to compare with.

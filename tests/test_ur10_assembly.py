@@ -34,6 +34,8 @@ from kinrefine.diagrams.ur10_assembly import (
     start_run,
     write_outputs,
 )
+from kinrefine.systems.human_operator import OperatorParams
+from kinrefine.systems.operator_perception import OperatorPerception
 from kinrefine.systems.tcp_signals import wrench_at_point
 
 SHORT = Ur10AssemblyScenario(
@@ -45,6 +47,12 @@ SHORT = Ur10AssemblyScenario(
         [(0.7, 0.15), (0.8, 0.1), (0.875, 0.04)],
     ],
     max_session_time=40.0,
+    # The learning mechanism against the intended path: the operator who
+    # sees it exactly, with the push of the measurements below (the default
+    # operator perceives, and pushes up to 25 N).
+    operator=OperatorParams(
+        tolerance=0.003, patience=2.0, perception=OperatorPerception.exact()
+    ),
 )
 
 

@@ -70,6 +70,17 @@ point:
     max_correction_force: 20.0       # [N]
     max_correction_torque: 1.0       # [N m]
     anticipate: true
+    # What the operator sees of the intended path
+    # (kinrefine.systems.operator_perception.OperatorPerception): the hand
+    # pulls toward the intended path moved by a bias and a slowly varying
+    # error; 0 and 0: the exact path.
+    perception:
+      bias_mm: 2.0                   # fixed offset, seeded direction [mm]
+      noise_mm: 2.0                  # RMS along the path, per axis [mm]
+      correlation: 0.2               # its correlation length [progress]
+      seed: 0                        # seed of the bias direction and the noise
+      contact: []                    # [start, end] progress where contact guides
+      contact_scale: 0.0             # visual error left in contact, [0, 1]
   # Phase controller, eqs (18) and (23)
   # (kinrefine.systems.phase_controller.PhaseControllerParams).
   phase_controller:

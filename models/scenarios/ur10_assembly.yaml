@@ -80,13 +80,24 @@ ur10-assembly:
     tolerance: 0.003                 # a leg is reached this close [progress]
     turn_pause: 0.5                  # [s]
     patience: 2.0                    # wait for the robot at a leg's end [s]
-    push_gain: 200.0                 # [N per unit progress of lead]
+    push_gain: 250.0                 # [N per unit progress of lead]
     dwell_push: 5.0                  # press along the path at an end [N]
     correction_time: 0.0             # visual correction T_c [s], 0 = off
     correction_leak_time: 5.0        # [s]
     max_correction_force: 20.0       # [N]
     max_correction_torque: 1.0       # [N m]
     anticipate: true                 # pull anchored at the robot's progress
+    # What the operator sees of the intended path
+    # (kinrefine.systems.operator_perception.OperatorPerception): the hand
+    # pulls toward the intended path moved by a bias and a slowly varying
+    # error; 0 and 0: the exact path.
+    perception:
+      bias_mm: 2.0                       # fixed offset, seeded direction [mm]
+      noise_mm: 2.0                      # RMS along the path, per axis [mm]
+      correlation: 0.2                   # its correlation length [progress]
+      seed: 0                            # seed of the bias direction and the noise
+      contact: [[0.87, 1.0]]             # [start, end] progress where contact guides
+      contact_scale: 0.0                 # visual error left in contact, [0, 1]
   # Phase controller, eq (18), from the wrist sensor
   # (kinrefine.systems.phase_controller.PhaseControllerParams).
   phase_controller:
