@@ -221,7 +221,9 @@ def perceived_path(target, perception: OperatorPerception):
     grid = np.linspace(0.0, 1.0, GRID_POINTS)
     # Grid points next to a knot of the target would make segments of no
     # width (their rates ill-conditioned): keep the target's knot alone.
-    nearest = np.abs(grid[:, None] - target.progress[None, :]).min(axis=1)
+    knots = target.progress
+    right = np.clip(np.searchsorted(knots, grid), 1, len(knots) - 1)
+    nearest = np.minimum(np.abs(grid - knots[right - 1]), np.abs(knots[right] - grid))
     knots = np.union1d(target.progress, grid[nearest > 1e-6])
     poses = [target.pose(float(sigma)) for sigma in knots]
     p = np.array([pose[0] for pose in poses]) + perception.error(knots)
