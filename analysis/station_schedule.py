@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 
-from kinrefine.analysis.phase_loop import oscillation_metrics
+from kinrefine.analysis.phase_loop import loop_model, oscillation_metrics
 from kinrefine.analysis.phase_station import check_scenario, station_loop_params
 from kinrefine.diagrams import ur10_assembly
 from kinrefine.diagrams.station import start_station
@@ -48,7 +48,7 @@ from kinrefine.systems.gain_scheduler import (
     initial_estimator_state,
     stiffness_estimate,
 )
-from kinrefine.systems.phase_bound import PhaseLoopModel, delayed_crossing_gain
+from kinrefine.systems.phase_bound import delayed_crossing_gain
 
 POLICIES = ("fixed", "fixed_no_hysteresis", "scheduled")
 """The gains of :func:`run_station_jump` (module docstring)."""
@@ -102,15 +102,7 @@ def station_phase_schedule(scenario, margin: float = 0.5) -> PhaseSchedule:
     contact's damping left out (on the safe side), k1_max and k2_max the
     scenario's k1 and k2."""
     params = station_loop_params(scenario, 1.0)
-    model = PhaseLoopModel(
-        k_robot=params.k_robot,
-        c_robot=params.c_robot,
-        mass=params.mass,
-        path_speed=params.path_speed,
-        update_period=params.update_period,
-        loop_delay_ticks=params.loop_delay_ticks,
-        filter_cutoff_hz=params.filter_cutoff_hz,
-    )
+    model = dataclasses.replace(loop_model(params), c_env=0.0)
     gains = ur10_assembly.Ur10AssemblyScenario().phase_controller
     return PhaseSchedule(model, margin=margin, k1_max=gains.k1, k2_max=gains.k2)
 
