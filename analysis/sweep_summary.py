@@ -47,7 +47,12 @@ def wilson_interval(successes: int, runs: int, confidence: float = CONFIDENCE):
     centre = (p + z * z / (2.0 * runs)) / denominator
     half = z * math.sqrt(p * (1.0 - p) / runs + z * z / (4.0 * runs * runs))
     half /= denominator
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # At no successes (all successes) the bound is 0 (1) exactly, but the
+    # difference of two equal floats leaves ~1e-17 of round-off, which
+    # puts the proportion outside its own interval.
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == runs else min(1.0, centre + half)
+    return (low, high)
 
 
 def mean_interval(values, confidence: float = CONFIDENCE):

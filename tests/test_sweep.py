@@ -390,6 +390,7 @@ SHIPPED_RUNS = {
     "c_stability_point_b.yaml": 6 * 4 * 2,
     "c_stability_ur10_contact.yaml": 5 * 5 * 2,
     "d_operator_noise.yaml": 4 * 5,
+    "d_operator_perception.yaml": 4 * 3,
     "e_ur10_gain_schedule.yaml": 2 * 2,
     "bench_point_a.yaml": 4,
 }

@@ -207,6 +207,15 @@ def test_wilson_interval_matches_published_values(successes, runs, low, high):
     assert dut == pytest.approx((low, high), abs=5e-5)  # his rounding
 
 
+@pytest.mark.parametrize("runs", [1, 3, 7, 100])
+def test_wilson_interval_holds_an_all_or_nothing_proportion(runs):
+    # The bounds at 0 and n successes are 0 and 1 in exact arithmetic; a
+    # round-off above 0 (seen: 5.6e-17 at 0 of 3) put the rate outside its
+    # interval and the success-rate figure's error bar negative.
+    assert wilson_interval(0, runs)[0] == 0.0
+    assert wilson_interval(runs, runs)[1] == 1.0
+
+
 def test_t_interval_matches_the_table_quantile():
     # Two values 0 and 2: mean 1, s = sqrt(2), s / sqrt(n) = 1, and
     # t(0.975, 1 degree of freedom) = 12.706 (any t table, 3 decimals).

@@ -1,14 +1,13 @@
 # Study (d): how the refinement degrades with the operator's imprecision,
-# as the scenarios can express it: the hand's tremor.  The issue's study
-# (d) asks for a perceived-path bias and noise (a person positions a hand
-# to within a few millimetres); no scenario has such keys (the operator
-# follows the intended path exactly, up to its spring, its delay and its
-# tremor), so that half of the study is left out until the operator has
-# them.  What exists is the tremor (OperatorParams: force_noise_std 0.3 N,
-# torque_noise_std 0.015 N m at 10 Hz, the torque the force at a 5 cm
-# lever): scaled together 0, 1, 2 and 4 times the default.  Statically,
-# 0.3 N moves the tool by 0.23 mm against variant a's 500 N/m normal plane
-# and the 800 N/m hand in parallel (less at 10 Hz); at 4 x, 1.2 N exceeds
+# of one kind: the hand's tremor.  The perceived-path error, the other
+# kind, is its own study (d_operator_perception.yaml); this one keeps the
+# operator who knows the path (operator.perception 0 mm) so that the
+# tremor is the only imprecision.  The tremor (OperatorParams:
+# force_noise_std 0.3 N, torque_noise_std 0.015 N m at 10 Hz, the torque
+# the force at a 5 cm lever): scaled together 0, 1, 2 and 4 times the
+# default.  Statically, 0.3 N moves the tool by 0.23 mm against variant
+# a's 500 N/m normal plane and the 800 N/m hand in parallel (less at
+# 10 Hz); at 4 x, 1.2 N exceeds
 # the phase controller's 1 N force deadband.  Monte Carlo over the
 # tremor's seed (at 0 x the five seeds are the same session).
 # 4 x 5 = 20 runs.
@@ -20,6 +19,8 @@ description: >-
 scenario: point_a
 base:
   velocity_profile: []
+  operator:
+    perception: {bias_mm: 0.0, noise_mm: 0.0}
 factors:
   tremor:
     levels:
