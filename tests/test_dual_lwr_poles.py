@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 import pytest
+from exact_operator import with_exact_operator
 
 from kinrefine.diagrams.dual_lwr import (
     DualLwrPolesScenario,
@@ -31,7 +32,10 @@ def progress_calls():
 @pytest.fixture(scope="module")
 def session(tmp_path_factory, progress_calls):
     out = tmp_path_factory.mktemp("dual_lwr_poles")
+    # The operator who knows the path: the bounds below are the method's
+    # (tests/exact_operator.py); the perceiving default is the fixture's.
     result = run_dual_lwr_poles(
+        with_exact_operator(DualLwrPolesScenario()),
         out_dir=out,
         quick=True,
         progress=lambda t, fraction: progress_calls.append((t, fraction)),

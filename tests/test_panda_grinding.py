@@ -15,6 +15,7 @@ import math
 import matplotlib.image
 import numpy as np
 import pytest
+from exact_operator import with_exact_operator
 
 from kinrefine.diagrams.panda_grinding import (
     DRUM_FACE_OFFSET,
@@ -35,7 +36,11 @@ from kinrefine.systems.contact_pressing import pressing_offset
 
 @pytest.fixture(scope="module")
 def session():
-    return run_panda_grinding(PandaGrindingScenario(), first_shoe_replay=False)
+    # The operator who knows the path: the bounds below are the method's
+    # (tests/exact_operator.py); the perceiving default is the fixture's.
+    return run_panda_grinding(
+        with_exact_operator(PandaGrindingScenario()), first_shoe_replay=False
+    )
 
 
 def test_the_pressing_depth_gives_the_nominal_force_in_series():

@@ -10,6 +10,7 @@ import functools
 
 import numpy as np
 import pytest
+from exact_operator import with_exact_operator
 
 from kinrefine.diagrams.point_refinement import (
     PointScenario,
@@ -20,8 +21,10 @@ from kinrefine.diagrams.session import policy_error
 
 
 def _one_pass(variant):
-    scenario = PointScenario(
-        variant=variant, passes=[[(1.0, 0.15)]], velocity_profile=[]
+    # The bounds below are the method's, measured with the operator who
+    # pulls toward the intended path (tests/exact_operator.py says why).
+    scenario = with_exact_operator(
+        PointScenario(variant=variant, passes=[[(1.0, 0.15)]], velocity_profile=[])
     )
     return run_point_refinement(scenario, max_time=30.0)
 
@@ -134,8 +137,10 @@ def test_scenario_validation():
 @functools.cache
 def _three_passes(variant):
     """The default session of ``variant`` without the velocity pass: three
-    passes (the first turning at 0.6 and 0.3), a 3 s press at each end."""
-    scenario = PointScenario(variant=variant, velocity_profile=[])
+    passes (the first turning at 0.6 and 0.3), a 3 s press at each end,
+    with the operator who knows the path (the bounds are the method's:
+    tests/exact_operator.py)."""
+    scenario = with_exact_operator(PointScenario(variant=variant, velocity_profile=[]))
     return run_point_refinement(scenario, max_time=120.0)
 
 
