@@ -46,6 +46,7 @@ from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.models.validation import positive_finite
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.human_operator import OperatorParams
+from kinrefine.systems.operator_perception import OperatorPerception
 from kinrefine.systems.rls_learner import RlsParams
 
 CONTACT_LEG = (0.6, 0.15)
@@ -68,10 +69,18 @@ to 0.17 there (nu 0.69-0.79 over 1-4 s against the model's 0.75)."""
 
 
 def point_scenario(k_env: float) -> PointScenario:
-    """Variant (b) with the hand of stiffness ``k_env`` [N/m] and one leg."""
+    """Variant (b) with the hand of stiffness ``k_env`` [N/m] and one leg.
+
+    The hand perceives the path exactly (``OperatorPerception.exact()``): the
+    loop's input is the target's offset, as in the pass map; a perceived
+    path's 2 mm bias would press a 10^6 N/m hand with 2 kN at the start, past
+    the divergence criterion before the learner has acted.
+    """
     k_env = positive_finite("k_env", k_env)
     operator = replace(
-        OperatorParams(tolerance=0.003, patience=4.0), translational_stiffness=k_env
+        OperatorParams(tolerance=0.003, patience=4.0),
+        translational_stiffness=k_env,
+        perception=OperatorPerception.exact(),
     )
     return PointScenario(
         variant="b",
