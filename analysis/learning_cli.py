@@ -31,7 +31,8 @@ docs/experiments/stability_learning.md.
   ``mean``, ``binding`` (rho where the frozen-time bound binds).
 * ``empirical``: per k_env of the bisection, ``k_env``, ``stable`` and
   ``divergent`` (the bracket) [m/N], ``boundary`` (their geometric mean),
-  ``runs`` [[K_l, diverged, peak_force_N], ...]; with ``ratio``: {method:
+  ``runs`` [[K_l, failed, peak_force_N], ...] (failed: diverged, or the
+  pass stalled short of progress 0.5); with ``ratio``: {method:
   prediction / boundary} (goal: pass_map in 0.67-1.0).
 """
 
@@ -179,7 +180,7 @@ def _empirical_entries(quick: bool, workers: int) -> list:
             entries.append(
                 {
                     "k_env": k,
-                    "runs": [[r.K_l, r.diverged, r.peak_force] for r in runs],
+                    "runs": [[r.K_l, r.failed, r.peak_force] for r in runs],
                 }
             )
         return entries

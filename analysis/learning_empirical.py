@@ -61,6 +61,14 @@ FEEDFORWARD = True
 """The point diagram's impedance feeds the CDMP's velocity and acceleration
 forward (FreeBodyImpedance): the pass map's ``feedforward``."""
 
+PASS_REACH = 0.5
+"""A run that is not stopped by the criterion must carry the tool to this
+progress (the offset's middle, where the target is the full 20 mm off);
+one that stops short is a stalled pass, not a bounded one: the learning
+loop the pass map models never saw the offset.  Against a stiff hand the
+pass stalls: at 10^6 N/m the tool stops at progress 0.16 with K_l 2.27
+and at 0.37 with K_l ~ 0 (docs/experiments/stability_learning.md)."""
+
 LEG_END_SLACK = 0.2
 """The model's leg lasts to / speed plus this [s], then nu ramps to 0: the
 0.5 s ramp-up of :func:`~kinrefine.analysis.learning_loop.leg_nu` costs
@@ -148,9 +156,14 @@ class ContactRun:
         limit: the threshold of
             :func:`~kinrefine.analysis.learning_loop.force_limit` [N].
         fault_ticks: ticks on which the stack's guard refused an update.
+        progress_reached: the largest progress of the CDMP in the run.
         stopped_at: simulated time at which the run was stopped, the force
             past the limit [s], or None.
         diverged: the verdict of :func:`diverged`.
+        stalled: not diverged, and the pass stopped short of
+            :data:`PASS_REACH`.
+        failed: diverged or stalled: the verdict the bisection of
+            :func:`empirical_boundary` uses.
     """
 
     k_env: float
@@ -161,6 +174,12 @@ class ContactRun:
     fault_ticks: int
     stopped_at: float | None
     diverged: bool
+    progress_reached: float = math.nan
+    stalled: bool = False
+
+    @property
+    def failed(self) -> bool:
+        return self.diverged or self.stalled
 
 
 def diverged(peak_force: float, limit: float, fault_ticks: int) -> bool:
@@ -227,6 +246,10 @@ def run_contact_segment(
     peak = float(np.max(magnitude)) if np.all(np.isfinite(magnitude)) else math.inf
     late = t >= t[-1] - 0.5
     final = float(np.max(magnitude[late])) if np.any(late) else peak
+    reached = float(
+        np.max(handles.loggers["progress"].FindLog(simulator.get_context()).data())
+    )
+    verdict = diverged(peak, limit, faults)
     return ContactRun(
         k_env=float(k_env),
         K_l=K_l,
@@ -235,22 +258,25 @@ def run_contact_segment(
         limit=limit,
         fault_ticks=faults,
         stopped_at=stopped_at,
-        diverged=diverged(peak, limit, faults),
+        diverged=verdict,
+        progress_reached=reached,
+        stalled=not verdict and not reached >= PASS_REACH,
     )
 
 
 def empirical_boundary(k_env: float, guess: float, *, rtol: float = 0.25) -> dict:
-    """The smallest K_l at which :func:`run_contact_segment` diverges, by
+    """The smallest K_l at which :func:`run_contact_segment` fails (diverges
+    or stalls: :attr:`ContactRun.failed`), by
     bisection in log K_l from ``guess`` (the bracket: the last stable and
     the first divergent gain, within a factor 1 + rtol).  Returns
     {"k_env", "stable", "divergent" [m/N], "boundary" (their geometric
-    mean), "runs": [[K_l, diverged, peak_force], ...]}."""
+    mean), "runs": [[K_l, failed, peak_force], ...]}."""
     runs = []
 
     def is_stable(K):
         run = run_contact_segment(k_env, K)
-        runs.append([run.K_l, bool(run.diverged), run.peak_force])
-        return not run.diverged
+        runs.append([run.K_l, bool(run.failed), run.peak_force])
+        return not run.failed
 
     stable = bisect_stable_gain(is_stable, guess, rtol)
     divergent = min(K for K, bad, _ in runs if bad and K > stable)

@@ -154,10 +154,11 @@ def test_bad_inputs_name_themselves():
 def test_prediction_brackets_the_full_stack_at_one_stiffness():
     # The pass map's prediction against the full point diagram at 1e2 N/m,
     # the stiffness where it meets the goal (docs/experiments/
-    # stability_learning.md; at 1e4 and 1e6 N/m it is 4-100 x low, on the
-    # safe side): at the prediction the run stays bounded (the safe side)
-    # and at 1.5 x it diverges (within the goal's 1.5 x): one bisection
-    # step either side.  Two runs of ~30 s each on the loaded machine.
+    # stability_learning.md; at 1e4 and 1e6 N/m the stiff hand stalls the
+    # pass first, the next test): at the prediction the run stays bounded
+    # and completes the pass (the safe side) and at 1.5 x it diverges
+    # (within the goal's 1.5 x): one bisection step either side.  Two runs
+    # of 5-30 s each on the loaded machine.
     k_env = 1e2
     params, trajectory, offset = learning_empirical.point_model(k_env)
     predicted = learning_loop.pass_boundary(
@@ -165,8 +166,36 @@ def test_prediction_brackets_the_full_stack_at_one_stiffness():
     )
     at = learning_empirical.run_contact_segment(k_env, predicted)
     above = learning_empirical.run_contact_segment(k_env, 1.5 * predicted)
-    assert not at.diverged, at
+    assert not at.failed, at
     assert above.diverged, above
+
+
+@pytest.mark.slow
+def test_a_stiff_hand_stalls_the_pass_before_the_pass_map_diverges():
+    # The gap of issue 14 item 2 at 1e4 and 1e6 N/m: runs above ~1 m/N
+    # were counted bounded because their force stayed below the limit, but
+    # the stiff hand had stopped the tool before the offset (progress 0.25
+    # to 0.75), so the loop the pass map models never ran.  At 1e6 N/m and
+    # twice the pass map's boundary (2.27) the force stays at 70 N (limit
+    # 1960 N) and the tool stops at progress 0.16 (measured); 0.25, where
+    # the offset begins, is the bound, not a fitted number.  At 1e4 N/m
+    # the pass completes at 0.6 m/N (reached 0.59) and stalls at 1.0 (0.29),
+    # both below the pass map's 2.05: with stalls counted as failures the
+    # pass map is above the empirical boundary there (2.8 x, measured), the
+    # stall being the phase loop (eq 18) that its planned nu leaves out.
+    # Three runs of 4-20 s each.
+    stiff = learning_empirical.run_contact_segment(1e6, 2.27)
+    assert not stiff.diverged and stiff.stalled, stiff
+    assert stiff.progress_reached < 0.25, stiff
+    completes = learning_empirical.run_contact_segment(1e4, 0.6)
+    stalls = learning_empirical.run_contact_segment(1e4, 1.0)
+    assert not completes.failed, completes
+    assert stalls.stalled and not stalls.diverged, stalls
+    params, trajectory, offset = learning_empirical.point_model(1e4)
+    predicted = learning_loop.pass_boundary(
+        params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
+    )
+    assert predicted > 2.0 * stalls.K_l, predicted
 
 
 def test_the_learning_loop_cli_refuses_another_variant(tmp_path, capsys):
