@@ -19,7 +19,8 @@ docs/experiments/stability_learning.md.
   ``seconds`` (wall time).
 * ``methods``: for each method, what it evaluates and which model it uses.
 * ``criterion``: the divergence criterion, shared by the pass map and the
-  runs (``force_limit_factor``, ``force_limit_floor_N``, ``run_seconds``).
+  runs (``force_limit_factor``, ``force_limit_floor_N``, ``run_seconds``),
+  and the runs' stall threshold ``pass_reach`` (progress).
 * ``k_env_grid`` [N/m] (K,); ``parameters``: the reduced loop at each
   (:class:`~kinrefine.analysis.admittance_loop.AdmittanceLoopParams`, SI).
 * ``predicted``: {method: (K,)} K_l [m/N]: ``pass_map`` (bisection on the
@@ -130,7 +131,9 @@ def compute_learning_report(quick: bool = False, workers: int = 2) -> dict:
         "what": "max |F| of the environment (the hand) over the pass above "
         "force_limit_factor x k_eff x offset_middle_m, and at least "
         "force_limit_floor_N; a run also diverges when the stack's guard "
-        "refuses an update (weights or P not finite)",
+        "refuses an update (weights or P not finite); a run that does not "
+        "diverge fails when its pass stalls short of pass_reach (progress)",
+        "pass_reach": empirical.PASS_REACH,
         "force_limit_factor": learning_loop.FORCE_LIMIT_FACTOR,
         "force_limit_floor_N": learning_loop.FORCE_LIMIT_FLOOR,
         "run_seconds": empirical.RUN_SECONDS,
@@ -248,7 +251,7 @@ def plot_learning_report(report: dict, out: Path) -> list[Path]:
         yscale="log",
         xlabel=r"$k_\mathrm{env}$ [N/m]",
         ylabel=r"$K_l$ at the boundary [m/(N s$^2$)]",
-        title="eq (25) learning loop, point variant b (o bounded, x diverges)",
+        title="eq (25) learning loop, point variant b (o bounded, x fails)",
     )
     axes.legend(fontsize=5)
     return save_figure(figure, out / "learning_boundary")
@@ -284,7 +287,7 @@ def command_learning_stability(args) -> int:
             )
         else:
             runs = ", ".join(
-                f"{K:.3g}: {'diverges' if bad else 'bounded'}"
+                f"{K:.3g}: {'fails' if bad else 'bounded'}"
                 for K, bad, _ in entry["runs"]
             )
             print(f"k_env {entry['k_env']:.0e} N/m: {runs}")
