@@ -46,6 +46,7 @@ from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.models.validation import positive_finite
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.human_operator import OperatorParams
+from kinrefine.systems.operator_perception import OperatorPerception
 from kinrefine.systems.rls_learner import RlsParams
 
 CONTACT_LEG = (0.6, 0.15)
@@ -60,6 +61,14 @@ FEEDFORWARD = True
 """The point diagram's impedance feeds the CDMP's velocity and acceleration
 forward (FreeBodyImpedance): the pass map's ``feedforward``."""
 
+PASS_REACH = 0.5
+"""A run that is not stopped by the criterion must carry the tool to this
+progress (the offset's middle, where the target is the full 20 mm off);
+one that stops short is a stalled pass, not a bounded one: the learning
+loop the pass map models never saw the offset.  Against a stiff hand the
+pass stalls: at 10^6 N/m the tool stops at progress 0.16 with K_l 2.27
+and at 0.37 with K_l ~ 0 (docs/experiments/stability_learning.md)."""
+
 LEG_END_SLACK = 0.2
 """The model's leg lasts to / speed plus this [s], then nu ramps to 0: the
 0.5 s ramp-up of :func:`~kinrefine.analysis.learning_loop.leg_nu` costs
@@ -68,10 +77,18 @@ to 0.17 there (nu 0.69-0.79 over 1-4 s against the model's 0.75)."""
 
 
 def point_scenario(k_env: float) -> PointScenario:
-    """Variant (b) with the hand of stiffness ``k_env`` [N/m] and one leg."""
+    """Variant (b) with the hand of stiffness ``k_env`` [N/m] and one leg.
+
+    The hand perceives the path exactly (``OperatorPerception.exact()``): the
+    loop's input is the target's offset, as in the pass map; a perceived
+    path's 2 mm bias would press a 10^6 N/m hand with 2 kN at the start, past
+    the divergence criterion before the learner has acted.
+    """
     k_env = positive_finite("k_env", k_env)
     operator = replace(
-        OperatorParams(tolerance=0.003, patience=4.0), translational_stiffness=k_env
+        OperatorParams(tolerance=0.003, patience=4.0),
+        translational_stiffness=k_env,
+        perception=OperatorPerception.exact(),
     )
     return PointScenario(
         variant="b",
@@ -139,9 +156,14 @@ class ContactRun:
         limit: the threshold of
             :func:`~kinrefine.analysis.learning_loop.force_limit` [N].
         fault_ticks: ticks on which the stack's guard refused an update.
+        progress_reached: the largest progress of the CDMP in the run.
         stopped_at: simulated time at which the run was stopped, the force
             past the limit [s], or None.
         diverged: the verdict of :func:`diverged`.
+        stalled: not diverged, and the pass stopped short of
+            :data:`PASS_REACH`.
+        failed: diverged or stalled: the verdict the bisection of
+            :func:`empirical_boundary` uses.
     """
 
     k_env: float
@@ -152,6 +174,12 @@ class ContactRun:
     fault_ticks: int
     stopped_at: float | None
     diverged: bool
+    progress_reached: float = math.nan
+    stalled: bool = False
+
+    @property
+    def failed(self) -> bool:
+        return self.diverged or self.stalled
 
 
 def diverged(peak_force: float, limit: float, fault_ticks: int) -> bool:
@@ -218,6 +246,10 @@ def run_contact_segment(
     peak = float(np.max(magnitude)) if np.all(np.isfinite(magnitude)) else math.inf
     late = t >= t[-1] - 0.5
     final = float(np.max(magnitude[late])) if np.any(late) else peak
+    reached = float(
+        np.max(handles.loggers["progress"].FindLog(simulator.get_context()).data())
+    )
+    verdict = diverged(peak, limit, faults)
     return ContactRun(
         k_env=float(k_env),
         K_l=K_l,
@@ -226,22 +258,25 @@ def run_contact_segment(
         limit=limit,
         fault_ticks=faults,
         stopped_at=stopped_at,
-        diverged=diverged(peak, limit, faults),
+        diverged=verdict,
+        progress_reached=reached,
+        stalled=not verdict and not reached >= PASS_REACH,
     )
 
 
 def empirical_boundary(k_env: float, guess: float, *, rtol: float = 0.25) -> dict:
-    """The smallest K_l at which :func:`run_contact_segment` diverges, by
+    """The smallest K_l at which :func:`run_contact_segment` fails (diverges
+    or stalls: :attr:`ContactRun.failed`), by
     bisection in log K_l from ``guess`` (the bracket: the last stable and
     the first divergent gain, within a factor 1 + rtol).  Returns
     {"k_env", "stable", "divergent" [m/N], "boundary" (their geometric
-    mean), "runs": [[K_l, diverged, peak_force], ...]}."""
+    mean), "runs": [[K_l, failed, peak_force], ...]}."""
     runs = []
 
     def is_stable(K):
         run = run_contact_segment(k_env, K)
-        runs.append([run.K_l, bool(run.diverged), run.peak_force])
-        return not run.diverged
+        runs.append([run.K_l, bool(run.failed), run.peak_force])
+        return not run.failed
 
     stable = bisect_stable_gain(is_stable, guess, rtol)
     divergent = min(K for K, bad, _ in runs if bad and K > stable)
