@@ -275,6 +275,7 @@ def command_simulate(args) -> int:
         scenario = _robot_scenario_options(scenario, args)
     else:
         scenario = _with_overrides(scenario, args)
+    _check_method_flags(scenario, args)
     check_scenario_bounds(scenario, kind)
     # The folder is checked (and staged) before anything is simulated.
     with staged_output(args.out, "simulate", inputs=_inputs(args)) as staged:
@@ -306,6 +307,24 @@ def _check_simulate_flags(kind, args) -> None:
         )
 
 
+def _check_method_flags(scenario, args) -> None:
+    """--learning-fraction and --displacement with the paper's method are an
+    error: its preset sets them (kinrefine.diagrams.methods), so they would
+    be dropped."""
+    if scenario.method != "paper":
+        return
+    for flag, value in (
+        ("--learning-fraction", args.learning_fraction),
+        ("--displacement", args.displacement),
+    ):
+        if value is not None:
+            raise ValueError(
+                f"{flag}: method 'paper' sets its own values (docs/experiments/"
+                "paper-method.md); to change one, run method 'kinrefine' with "
+                "the preset's keys set in a scenario file"
+            )
+
+
 def _with_overrides(scenario, args):
     """``scenario`` with the command line's overrides (validated again)."""
     import dataclasses
@@ -313,6 +332,8 @@ def _with_overrides(scenario, args):
     changes = {}
     if args.variant is not None:
         changes["variant"] = args.variant
+    if args.method is not None:
+        changes["method"] = args.method
     if args.displacement is not None:
         changes["displacement"] = args.displacement
     if args.learning_fraction is not None:
@@ -460,6 +481,8 @@ def _report_panda_pih(result) -> None:
 
 def _robot_scenario_options(scenario, args):
     """The flags that robot scenarios share, applied to their dataclass."""
+    if args.method is not None:
+        scenario.method = args.method
     if args.learning_fraction is not None:
         scenario.learning_fraction = args.learning_fraction
     if args.passes is not None:
@@ -655,6 +678,14 @@ def build_parser(full: bool = True) -> argparse.ArgumentParser:
         default=None,
         help="override the variant's displacement (eqs 21, 22, 24; d_normal: "
         "eq 21 with its position part normal to t_p)",
+    )
+    simulate.add_argument(
+        "--method",
+        choices=("kinrefine", "paper"),
+        default=None,
+        help="kinrefine (the defaults) or paper: the paper's method as "
+        "written (docs/experiments/paper-method.md; default: the scenario "
+        "file's, else kinrefine)",
     )
     simulate.add_argument(
         "--learning-fraction",

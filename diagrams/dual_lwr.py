@@ -77,6 +77,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from kinrefine.diagrams.methods import check_method, method_metrics, with_method
 from kinrefine.diagrams.pass_plan import LegProgress
 from kinrefine.diagrams.path_plots import draw_policy_paths, pass_policies
 from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
@@ -131,6 +132,18 @@ FS_MIN_SPEED = 0.01
 
 LWR_GAINS = ImpedanceGains((500.0, 500.0, 500.0), (50.0, 50.0, 50.0))
 """The paper's bimanual set-up: equally compliant in all directions."""
+
+PAPER_METHOD = {"regressor": "kernel", "learning_fraction": 0.5}
+"""The keys ``method: paper`` sets on :class:`DualLwrPolesScenario`
+(:mod:`kinrefine.diagrams.methods`): eq (25) as written (the kernel vector
+x(s) of eq 10 as the regressor) and the kappa that worked best with it in
+the scan of ``docs/experiments/paper-method.md``.  On either method the
+displacement is the paper's d'' of eq (24), nu that of eq (23) and the arms
+the paper's 500 N/m and 50 N m/rad (:data:`LWR_GAINS`); the relative
+impedance stays: the paper's controller holds the relative coordinates
+(ref [16]: "by moving one arm, the other moves in such a way that it
+preserves the relative coordinates") and gives no stiffness for it, and
+gamma, where the paper gives no number, stays the scenario's."""
 
 SOCKET_DEPTH = 0.04
 SOCKET_BOTTOM = 0.005
@@ -782,7 +795,9 @@ class DualLwrPolesScenario:
     The scenario file ``models/scenarios/dual_lwr_poles.yaml`` spells out
     these defaults (:mod:`kinrefine.diagrams.scenario_files`; ``kinrefine
     simulate --scenario dual_lwr_poles``); the validation's messages name
-    the field.
+    the field.  ``method``: "kinrefine" (these defaults) or "paper": the
+    paper's method, the keys of :data:`PAPER_METHOD` set over the file's or
+    the defaults (:mod:`kinrefine.diagrams.methods`).
     """
 
     station: DualLwrScenario = field(default_factory=_poles_station_default)
@@ -808,8 +823,10 @@ class DualLwrPolesScenario:
     insertion_duration_s: float = 2.0
     insertion_settle_s: float = 0.5
     insertion_force_limit_N: float = 20.0
+    method: str = "kinrefine"
 
     def __post_init__(self):
+        check_method(self.method)
         if not isinstance(self.station, DualLwrScenario):
             raise ValueError(f"station must be a DualLwrScenario, got {self.station!r}")
         if self.held_arm not in (1, 2):
@@ -954,6 +971,7 @@ class PolesStation:
 def poles_station_scenario(scenario: DualLwrPolesScenario) -> DualLwrScenario:
     """The session's station: ``scenario.station`` with its learner (kappa,
     regressor, gamma)."""
+    scenario = with_method(scenario, PAPER_METHOD)
     return dataclasses.replace(
         scenario.station,
         learning_fraction=scenario.learning_fraction,
@@ -966,6 +984,7 @@ def make_poles_station(scenario: DualLwrPolesScenario, passes) -> PolesStation:
     """The station :func:`run_dual_lwr_poles` runs, for the pass plan
     ``passes`` (``scenario.passes`` or ``quick_passes``); the benchmark
     builds its window from it too."""
+    scenario = with_method(scenario, PAPER_METHOD)
     station_scenario = poles_station_scenario(scenario)
     policy, _ = fit_policies(station_scenario)
     target = intended_absolute_path(policy, scenario)
@@ -1005,6 +1024,7 @@ def run_dual_lwr_poles(
             :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
     scenario = DualLwrPolesScenario() if scenario is None else scenario
+    scenario = with_method(scenario, PAPER_METHOD)
     check_scenario_bounds(scenario, "dual-lwr-poles")
     wall_start = time.perf_counter()
     poles = make_poles_station(
@@ -1046,6 +1066,7 @@ def run_dual_lwr_poles(
     hand = np.linalg.norm(logs["hand"].data()[3:6], axis=0)
     metrics = {
         "scenario": scenario_dict(scenario),
+        **method_metrics(scenario, PAPER_METHOD),
         "quick": bool(quick),
         "tolerances": {
             "relative_lateral_m": station_scenario.relative_position_tolerance_m,
@@ -1281,6 +1302,7 @@ def plot_poles(result: DualLwrPolesResult, path_without_suffix) -> list[Path]:
 
 __all__ = [
     "LWR_GAINS",
+    "PAPER_METHOD",
     "DualLwrPolesResult",
     "DualLwrPolesScenario",
     "DualLwrRun",

@@ -47,6 +47,7 @@ from pydrake.systems.primitives import (
 )
 from scipy.ndimage import median_filter
 
+from kinrefine.diagrams.methods import check_method, method_metrics, with_method
 from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes
 from kinrefine.diagrams.path_plots import draw_policy_paths, pass_policies
 from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
@@ -114,6 +115,20 @@ VELOCITY_PASS_GAINS = ImpedanceGains((3000.0, 500.0, 500.0), (30.0, 30.0, 30.0))
 """The velocity pass: rotation stiff, the normal plane as in refinement
 (module docstring)."""
 
+PAPER_METHOD = {
+    "regressor": "kernel",
+    "displacement": "d",
+    "pressing_compensation": False,
+    "learning_fraction": 0.1,
+}
+"""The keys ``method: paper`` sets (:mod:`kinrefine.diagrams.methods`):
+eq (25) as written (the kernel vector x(s) of eq 10 as the regressor), the
+paper's d of eq (21) (the Panda's), no pressing compensation (kinrefine's,
+the paper describes none), and the kappa that worked best with them in the
+scan of ``docs/experiments/paper-method.md``.  The stiffness is the
+paper's on either method (:data:`GRINDING_GAINS`); gamma and the
+Frenet-Serret hold, where the paper gives no number, stay the scenario's."""
+
 DRUM_FACE_OFFSET = 0.015
 """From E (the drum's centre) to the drum's flat end face along z_E [m]:
 the drum of :func:`~kinrefine.models.tools.add_tool` is 30 mm long."""
@@ -164,6 +179,9 @@ class PandaGrindingScenario:
         phase_controller: eq (18)'s gains (k2 a fifth of the default, as in
             point_refinement).
         max_session_time: simulated time limit of the session [s].
+        method: "kinrefine" (these defaults) or "paper": the paper's method,
+            the keys of :data:`PAPER_METHOD` set over the file's or the
+            defaults (:mod:`kinrefine.diagrams.methods`).
     """
 
     num_kernels: int = 30
@@ -201,8 +219,10 @@ class PandaGrindingScenario:
         default_factory=lambda: PhaseControllerParams(k2=0.2, k4=20.0)
     )
     max_session_time: float = 200.0
+    method: str = "kinrefine"
 
     def __post_init__(self):
+        check_method(self.method)
         if self.displacement not in ("d", "d_double_prime"):
             raise ValueError(
                 "displacement must be 'd' or 'd_double_prime' (variant a), got "
@@ -417,6 +437,7 @@ def make_grinding_station(
     """
     if shoe_variant not in SHOE_VARIANTS:
         raise ValueError(f"shoe_variant must be one of {SHOE_VARIANTS}")
+    scenario = with_method(scenario, PAPER_METHOD)
     builder = DiagramBuilder()
     scene = add_grinding_scene(builder, scenario, shoe_variant)
     plant, robot, tool, shoe = (scene[k] for k in ("plant", "robot", "tool", "shoe"))
@@ -622,6 +643,7 @@ def replay_policy(
     ``max_force_N``, ``tripped``, ``stop_progress``, ``duration_s``,
     ``wall_s``, ``realtime_factor``) and its logs.
     """
+    scenario = with_method(scenario, PAPER_METHOD)
     station = make_grinding_station(
         policy, scenario, shoe_variant=shoe_variant, with_operator=False
     )
@@ -676,10 +698,12 @@ def run_panda_grinding(
             e.g. a :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
     scenario = PandaGrindingScenario() if scenario is None else scenario
+    scenario = with_method(scenario, PAPER_METHOD)
     check_scenario_bounds(scenario, "panda-grinding")
     dmp = fit_policy(scenario)
     replay_logs = {}
     metrics = {"scenario": scenario_dict(scenario)}
+    metrics.update(method_metrics(scenario, PAPER_METHOD))
     metrics["nominal"] = {
         "force_N": scenario.nominal_force_N,
         "band_N": list(scenario.band_N),
@@ -854,6 +878,7 @@ def plot_force_along_path(
 
 __all__ = [
     "GRINDING_GAINS",
+    "PAPER_METHOD",
     "VELOCITY_PASS_GAINS",
     "GrindingStation",
     "PandaGrindingResult",

@@ -50,6 +50,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import FixedOffsetFrame
 from pydrake.systems.framework import DiagramBuilder
 
+from kinrefine.diagrams.methods import check_method, method_metrics, with_method
 from kinrefine.diagrams.pass_plan import LegProgress
 from kinrefine.diagrams.path_plots import (
     draw_bore_section,
@@ -124,6 +125,14 @@ PANDA_PIH_GAINS = ImpedanceGains((3000.0, 500.0, 500.0), (30.0, 10.0, 10.0))
 VELOCITY_PASS_GAINS = ImpedanceGains((3000.0, 3000.0, 3000.0), (30.0, 30.0, 30.0))
 """The velocity pass: the normal plane as stiff as the tangent (module doc)."""
 
+PAPER_METHOD = {"regressor": "kernel", "displacement": "d", "learning_fraction": 0.5}
+"""The keys ``method: paper`` sets (:mod:`kinrefine.diagrams.methods`):
+eq (25) as written (the kernel vector x(s) of eq 10 as the regressor), the
+paper's d of eq (21), and the kappa that worked best with them in the scan
+of ``docs/experiments/paper-method.md``.  The stiffness is the paper's on
+either method (:data:`PANDA_PIH_GAINS`); gamma, where the paper gives no
+number, stays the scenario's."""
+
 
 @dataclass
 class PandaPihScenario:
@@ -194,6 +203,9 @@ class PandaPihScenario:
         phase_controller: eq (18)'s gains (k2 a fifth of the default, as in
             point_refinement: the corrective torque must not drive nu).
         max_session_time: simulated time limit of the session [s].
+        method: "kinrefine" (these defaults) or "paper": the paper's method,
+            the keys of :data:`PAPER_METHOD` set over the file's or the
+            defaults (:mod:`kinrefine.diagrams.methods`).
     """
 
     num_kernels: int = 30
@@ -239,8 +251,10 @@ class PandaPihScenario:
         default_factory=lambda: PhaseControllerParams(k2=0.2, k4=20.0)
     )
     max_session_time: float = 200.0
+    method: str = "kinrefine"
 
     def __post_init__(self):
+        check_method(self.method)
         if self.displacement not in ("d", "d_double_prime"):
             raise ValueError(
                 "displacement must be 'd' or 'd_double_prime' (variant a), got "
@@ -427,6 +441,7 @@ def make_panda_station(
             the intended path (the original one; default ``dmp``).
         meshcat: a Meshcat to draw the station in, or None.
     """
+    scenario = with_method(scenario, PAPER_METHOD)
     original = dmp if hole_for is None else hole_for
     builder = DiagramBuilder()
     scene = add_pih_scene(builder, scenario, original)
@@ -576,6 +591,7 @@ def run_panda_pih(
     :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
     scenario = PandaPihScenario() if scenario is None else scenario
+    scenario = with_method(scenario, PAPER_METHOD)
     check_scenario_bounds(scenario, "panda-pih")
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
@@ -638,6 +654,7 @@ def run_panda_pih(
     if velocity_metrics is not None:
         phases["velocity"] = (session.velocity_started, session_end)
     metrics = {"scenario": scenario_dict(scenario)}
+    metrics.update(method_metrics(scenario, PAPER_METHOD))
     metrics["initial_attempt"] = attempt_metrics(
         attempt,
         depth_m=kinematics.depth_at(logs, attempt["end"]),
@@ -681,6 +698,7 @@ def replay_policy(
     ``duration_s``, ``wall_s``, ``realtime_factor``), its logs and the
     contact force at every logged sample [N].
     """
+    scenario = with_method(scenario, PAPER_METHOD)
     quiet = dataclasses.replace(scenario, passes=[], velocity_profile=[])
     station = make_panda_station(policy, quiet, hole_for=hole_for)
     outcome, logs = replay_autonomously(
@@ -822,6 +840,7 @@ def plot_panda_signals(result: PandaPihResult, path_without_suffix) -> list[Path
 
 __all__ = [
     "PANDA_PIH_GAINS",
+    "PAPER_METHOD",
     "VELOCITY_PASS_GAINS",
     "PandaPihResult",
     "PandaPihScenario",

@@ -51,6 +51,7 @@ from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from kinrefine.diagrams.methods import check_method, method_metrics, with_method
 from kinrefine.diagrams.metrics import forward_reverse_consistency
 from kinrefine.diagrams.pass_plan import (
     LegProgress,
@@ -137,6 +138,43 @@ VARIANTS = {
 """Per variant: displacement (eqs 21/22/24, or d_normal: eq 21 with its
 position part normal to t_p), nu law, FS stiffness, the learner's defaults,
 whether the operator pushes along the felt t_p (PointScenario)."""
+
+PAPER_METHOD = {
+    "a": {
+        "regressor": "kernel",
+        "displacement": "d",
+        "learning_fraction": 0.25,
+        "translational_stiffness": [3000.0, 500.0, 500.0],
+    },
+    "b": {
+        "regressor": "kernel",
+        "displacement": "d_prime",
+        "learning_fraction": 0.25,
+    },
+    "c": {
+        "regressor": "kernel",
+        "displacement": "d_double_prime",
+        "learning_fraction": 0.25,
+        "translational_stiffness": [500.0, 500.0, 500.0],
+        "rotational_stiffness": [50.0, 50.0, 50.0],
+    },
+}
+"""Per variant, the keys ``method: paper`` sets (:mod:`kinrefine.diagrams.
+methods`): eq (25) as written (the kernel vector x(s) of eq 10 as the
+regressor); the paper's displacement for the robot the variant stands for
+(a: d of eq 21, the Panda; b: d' of eq 22, the UR10; c: d'' of eq 24, the
+LWRs); the paper's stiffnesses (a: 3000 N/m along the tangent, 500 N/m in
+the normal plane; c: 500 N/m and 50 N m/rad; b is stiff everywhere, the
+paper gives no number); and the kappa that worked best with them in the
+scan of ``docs/experiments/paper-method.md``.  gamma and the rotational
+stiffness of a, where the paper gives no number, stay the variant's."""
+
+
+def paper_preset(scenario: PointScenario) -> dict:
+    """The keys ``method: paper`` sets on ``scenario`` (its variant's
+    :data:`PAPER_METHOD`)."""
+    return PAPER_METHOD[scenario.variant]
+
 
 DISPLACEMENTS = ("d", "d_prime", "d_double_prime", "d_normal")
 """Displacements a scenario may choose (:mod:`kinrefine.systems.displacements`)."""
@@ -236,6 +274,9 @@ class PointScenario:
             turns the tool toward the target orientation (about 1 N m for a
             6 deg offset) also pushes along t_r, and at k2 = 1 /(N m) it
             drives the policy on its own while the operator pauses.
+        method: "kinrefine" (these defaults) or "paper": the paper's method,
+            the keys of the variant's :data:`PAPER_METHOD` set over the
+            file's or the defaults (:mod:`kinrefine.diagrams.methods`).
     """
 
     variant: str = "a"
@@ -270,8 +311,10 @@ class PointScenario:
     phase_controller: PhaseControllerParams = field(
         default_factory=lambda: PhaseControllerParams(k2=0.2, k4=20.0)
     )
+    method: str = "kinrefine"
 
     def __post_init__(self):
+        check_method(self.method)
         if self.variant not in VARIANTS:
             raise ValueError(f"variant must be one of a, b, c; got {self.variant!r}")
         if self.regressor is not None and self.regressor not in REGRESSORS:
@@ -527,6 +570,7 @@ def make_point_diagram(
             None switches it off, as a search for the unguarded method's
             stability boundary needs.
     """
+    scenario = with_method(scenario, paper_preset(scenario))
     variant = VARIANTS[scenario.variant]
     builder = DiagramBuilder()
     plant = builder.AddSystem(MultibodyPlant(time_step=TIME_STEP))
@@ -686,7 +730,10 @@ def run_point_refinement(
     [s] and the estimated fraction of the session done (from the operator's
     leg plan, :class:`~kinrefine.diagrams.pass_plan.LegProgress`), e.g. an
     :class:`~kinrefine.analysis.progress.ProgressReporter`.
+    ``scenario.method`` "paper" runs the variant's :data:`PAPER_METHOD`;
+    the metrics' scenario block is the scenario as run.
     """
+    scenario = with_method(scenario, paper_preset(scenario))
     check_scenario_bounds(scenario, "point")
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
@@ -741,6 +788,7 @@ def run_point_refinement(
     metrics = {
         "scenario": scenario_dict(scenario),
         "passes": pass_metrics(snapshots, handles.target, 0.0, between),
+        **method_metrics(scenario, paper_preset(scenario)),
     }
     final = refined
     if session.velocity_started is not None:
@@ -838,7 +886,9 @@ def place_tool_at_start(handles: PointDiagram, dmp: CartesianDmp, root) -> None:
 
 
 __all__ = [
+    "PAPER_METHOD",
     "VARIANTS",
+    "paper_preset",
     "PointDiagram",
     "PointResult",
     "PointScenario",

@@ -181,6 +181,12 @@ DUAL_LWR_POLES = {
     "insertion_duration_s": "tau of the insertion policy [s]",
     "insertion_settle_s": "simulated after it [s]",
     "insertion_force_limit_N": "success: contact force below this [N]",
+    "method": (
+        "The method: kinrefine (these defaults) or paper, the paper's method "
+        "as written, whose preset (the module's PAPER_METHOD) overrides the "
+        "keys it names (docs/experiments/paper-method.md).",
+        None,
+    ),
 }
 """kinrefine.diagrams.dual_lwr.DualLwrPolesScenario."""
 
@@ -262,6 +268,12 @@ UR10_ASSEMBLY = {
     ),
     **_prefixed("phase_controller", PHASE_CONTROLLER),
     "max_session_time": "simulated limit of the guided session [s]",
+    "method": (
+        "The method: kinrefine (these defaults) or paper, the paper's method "
+        "as written, whose preset (the module's PAPER_METHOD) overrides the "
+        "keys it names (docs/experiments/paper-method.md).",
+        None,
+    ),
 }
 """kinrefine.diagrams.ur10_assembly.Ur10AssemblyScenario."""
 

@@ -51,6 +51,12 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import DiagramBuilder
 
+from kinrefine.diagrams.methods import (
+    built_in,
+    check_method,
+    method_metrics,
+    with_method,
+)
 from kinrefine.diagrams.pass_plan import LegProgress, legs_of_passes
 from kinrefine.diagrams.path_plots import (
     draw_bore_section,
@@ -137,6 +143,22 @@ from kinrefine.systems.tcp_signals import (
 GAIN_SCHEDULES = ("button", "estimated")
 """The learner's and eq (18)'s gain schedules (:class:`Ur10AssemblyScenario`)."""
 
+PAPER_METHOD = {
+    "compliant_wrist": False,
+    "learning_fraction": 0.05,
+    "built_in": {"regressor": "kernel"},
+}
+"""What ``method: paper`` sets (:mod:`kinrefine.diagrams.methods`): the
+part rigid on the peg (the compliant wrist is kinrefine's addition, the
+paper's robot is "stiff in all directions" with nothing between sensor and
+part), the contact kappa that worked best in the scan of
+``docs/experiments/paper-method.md``, and, with no scenario key of its own,
+eq (25) as written: the kernel vector x(s) of eq (10) as the regressor
+(the kinrefine method's is ``RlsParams``'s default, the filtered one).  The
+displacement is the paper's d' of eq (22) and the arm stiff, on either
+method; the button's two gains (``free_space_learning_fraction``,
+``button_release_progress``) are the paper's wrist button and stay."""
+
 ESTIMATOR_DEAD_ZONE = 2e-6
 """The estimated schedule's displacement trigger [m]: the rim at 4e5 N/m
 moves 2.5 um per newton, and the simulated TCP pose carries no noise."""
@@ -207,6 +229,9 @@ class Ur10AssemblyScenario:
         stiffness_jump_pass: the pass (1 = the first guided pass).
         operator, phase_controller: the hand and eq (18)'s gains.
         max_session_time: simulated limit of the guided session [s].
+        method: "kinrefine" (these defaults) or "paper": the paper's method,
+            :data:`PAPER_METHOD` set over the file's or the defaults
+            (:mod:`kinrefine.diagrams.methods`).
     """
 
     num_kernels: int = 30
@@ -267,8 +292,10 @@ class Ur10AssemblyScenario:
         )
     )
     max_session_time: float = 130.0
+    method: str = "kinrefine"
 
     def __post_init__(self):
+        check_method(self.method)
         # Scenario files (kinrefine.diagrams.scenario_files): legs as lists,
         # so that a file's plan equals the default; messages name the field.
         self.passes = [[[float(v) for v in leg] for leg in p] for p in self.passes]
@@ -725,6 +752,7 @@ def make_ur10_station(
             original one; default ``dmp``).
         meshcat: a Meshcat to draw the station in, or None.
     """
+    scenario = with_method(scenario, PAPER_METHOD)
     original = dmp if target_for is None else target_for
     builder = DiagramBuilder()
     scene = add_ur10_scene(builder, scenario)
@@ -740,7 +768,10 @@ def make_ur10_station(
     stack = add_wrench_stack(
         builder,
         dmp,
-        RlsParams(K_l=tuple(K_l)),
+        RlsParams(
+            K_l=tuple(K_l),
+            regressor=built_in(scenario, PAPER_METHOD, "regressor", "filtered"),
+        ),
         displacement="d_prime",
         phase_params=scenario.phase_controller,
         min_speed=FS_MIN_SPEED,
@@ -988,6 +1019,7 @@ def run_ur10_assembly(
     :class:`~kinrefine.analysis.progress.ProgressReporter`.
     """
     scenario = Ur10AssemblyScenario() if scenario is None else scenario
+    scenario = with_method(scenario, PAPER_METHOD)
     check_scenario_bounds(scenario, "ur10-assembly")
     dmp = fit_policy(scenario)
     station = make_ur10_station(dmp, scenario)
@@ -1067,6 +1099,7 @@ def run_ur10_assembly(
     times = logs["contact"].sample_times()
     contact = _contact_magnitude(logs)
     metrics = {"scenario": scenario_dict(scenario)}
+    metrics.update(method_metrics(scenario, PAPER_METHOD))
     metrics["contact_stiffness_N_per_m"] = effective_contact_stiffness(station)
     metrics["initial_attempt"] = attempt_metrics(
         attempt,
@@ -1189,6 +1222,7 @@ def replay_policy(
     ``force_limit_N`` and :func:`contact_oscillation` finds the contact
     stable.
     """
+    scenario = with_method(scenario, PAPER_METHOD)
     quiet = dataclasses.replace(scenario, passes=[])
     station = make_ur10_station(policy, quiet, target_for=target_for)
     outcome, logs = replay_autonomously(
@@ -1292,6 +1326,7 @@ def plot_forces(result: Ur10AssemblyResult, path_without_suffix) -> list[Path]:
 
 
 __all__ = [
+    "PAPER_METHOD",
     "Ur10AssemblyResult",
     "Ur10AssemblyScenario",
     "Ur10Station",

@@ -93,3 +93,7 @@ point:
     rotation_deadband: 0.001         # [half rotation vector]
     nu_max: 2.0                      # |nu| limit
     reversal_threshold: 0.05
+  # The method: kinrefine (these defaults) or paper, the paper's method as
+  # written, whose preset (the module's PAPER_METHOD) overrides the keys it
+  # names (docs/experiments/paper-method.md).
+  method: kinrefine

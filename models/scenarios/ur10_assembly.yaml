@@ -112,3 +112,7 @@ ur10-assembly:
     nu_max: 2.0                      # |nu| limit
     reversal_threshold: 0.5          # a smaller nu against the direction is held at 0
   max_session_time: 130.0        # simulated limit of the guided session [s]
+  # The method: kinrefine (these defaults) or paper, the paper's method as
+  # written, whose preset (the module's PAPER_METHOD) overrides the keys it
+  # names (docs/experiments/paper-method.md).
+  method: kinrefine
