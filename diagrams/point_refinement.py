@@ -888,12 +888,12 @@ def place_tool_at_start(handles: PointDiagram, dmp: CartesianDmp, root) -> None:
 __all__ = [
     "PAPER_METHOD",
     "VARIANTS",
-    "paper_preset",
     "PointDiagram",
     "PointResult",
     "PointScenario",
     "expected_leg_durations",
     "make_point_diagram",
+    "paper_preset",
     "point_batch_baselines",
     "run_point_refinement",
     "target_path_for",
