@@ -275,7 +275,6 @@ def command_simulate(args) -> int:
         scenario = _robot_scenario_options(scenario, args)
     else:
         scenario = _with_overrides(scenario, args)
-    _check_method_flags(scenario, args)
     check_scenario_bounds(scenario, kind)
     # The folder is checked (and staged) before anything is simulated.
     with staged_output(args.out, "simulate", inputs=_inputs(args)) as staged:
@@ -305,24 +304,6 @@ def _check_simulate_flags(kind, args) -> None:
             "--variant: the robot scenarios have their own variant "
             "(panda-pih, panda-grinding: a; ur10-assembly: b; dual-lwr-poles: c)"
         )
-
-
-def _check_method_flags(scenario, args) -> None:
-    """--learning-fraction and --displacement with the paper's method are an
-    error: its preset sets them (kinrefine.diagrams.methods), so they would
-    be dropped."""
-    if scenario.method != "paper":
-        return
-    for flag, value in (
-        ("--learning-fraction", args.learning_fraction),
-        ("--displacement", args.displacement),
-    ):
-        if value is not None:
-            raise ValueError(
-                f"{flag}: method 'paper' sets its own values (docs/experiments/"
-                "paper-method.md); to change one, run method 'kinrefine' with "
-                "the preset's keys set in a scenario file"
-            )
 
 
 def _with_overrides(scenario, args):

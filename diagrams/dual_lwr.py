@@ -796,8 +796,8 @@ class DualLwrPolesScenario:
     these defaults (:mod:`kinrefine.diagrams.scenario_files`; ``kinrefine
     simulate --scenario dual_lwr_poles``); the validation's messages name
     the field.  ``method``: "kinrefine" (these defaults) or "paper": the
-    paper's method, the keys of :data:`PAPER_METHOD` set over the file's or
-    the defaults (:mod:`kinrefine.diagrams.methods`).
+    paper's method, each key of :data:`PAPER_METHOD` set where the scenario
+    leaves it at these defaults (:mod:`kinrefine.diagrams.methods`).
     """
 
     station: DualLwrScenario = field(default_factory=_poles_station_default)

@@ -18,11 +18,13 @@ Each scenario module defines its preset once (``PAPER_METHOD``, and
 ``paper_preset(scenario)`` for the point variants): the scenario keys the
 paper's method sets, and, where a choice has no key of its own (the UR10's
 regressor), a built-in setting the station reads from the method.  The rule
-for keys set alongside ``method: paper``: **the preset overrides the keys it
-names**; every other key is the file's or the default.  To run the paper's
-method with another value of one of its keys (another kappa), keep
-``method: kinrefine`` and set the preset's keys by hand: the preset is
-nothing more than those values.
+for keys set alongside ``method: paper``: **a key the preset names takes the
+preset's value while the scenario leaves it at its kinrefine default; a key
+set to any other value keeps it** (``method: paper`` with ``learning_fraction:
+0.1`` runs the paper's method at kappa = 0.1, how the scan of kappa ran).  A
+value equal to the kinrefine default cannot be told from one left out, so it
+is replaced too.  Keys the preset does not name are the file's or the
+defaults, as with ``method: kinrefine``.
 
 Usage (in a scenario module)::
 
@@ -58,15 +60,31 @@ def preset_keys(preset: dict) -> dict:
     return {key: value for key, value in preset.items() if key != BUILT_IN}
 
 
+def kinrefine_default(schema: type, key: str):
+    """The default of field ``key`` of dataclass ``schema``."""
+    for field in dataclasses.fields(schema):
+        if field.name == key:
+            if field.default is not dataclasses.MISSING:
+                return field.default
+            return field.default_factory()
+    raise KeyError(f"{schema.__name__} has no key {key!r}")
+
+
 def with_method(scenario, preset: dict):
-    """``scenario`` as run: with ``method: paper``, a copy with the keys of
-    ``preset`` set (validated again by the dataclass); else ``scenario``."""
+    """``scenario`` as run: with ``method: paper``, a copy with each key of
+    ``preset`` that ``scenario`` leaves at its kinrefine default set to the
+    preset's value (validated again by the dataclass); else ``scenario``.
+    Idempotent."""
     if check_method(scenario.method) != "paper":
         return scenario
-    keys = preset_keys(preset)
-    if all(getattr(scenario, key) == value for key, value in keys.items()):
-        return scenario
-    return dataclasses.replace(scenario, **keys)
+    schema = type(scenario)
+    changes = {
+        key: value
+        for key, value in preset_keys(preset).items()
+        if getattr(scenario, key) == kinrefine_default(schema, key)
+        and getattr(scenario, key) != value
+    }
+    return dataclasses.replace(scenario, **changes) if changes else scenario
 
 
 def built_in(scenario, preset: dict, name: str, default):
@@ -78,12 +96,22 @@ def built_in(scenario, preset: dict, name: str, default):
 
 
 def method_metrics(scenario, preset: dict) -> dict:
-    """The metrics entry of a paper run, ``{"paper_method": {...}}`` (the
-    preset's keys and built-in settings); ``{}`` under ``method: kinrefine``,
-    whose metrics stay as they were."""
+    """The metrics entry of a paper run (``scenario`` as run),
+    ``{"paper_method": {...}}``: the preset's keys, its built-in settings and
+    ``kept``, the preset's keys the scenario set otherwise (their values as
+    run); ``{}`` under ``method: kinrefine``, whose metrics stay as they
+    were."""
     if check_method(scenario.method) != "paper":
         return {}
-    entry = {"keys": dict(preset_keys(preset))}
+    keys = preset_keys(preset)
+    entry = {
+        "keys": dict(keys),
+        "kept": {
+            key: getattr(scenario, key)
+            for key, value in keys.items()
+            if getattr(scenario, key) != value
+        },
+    }
     if preset.get(BUILT_IN):
         entry[BUILT_IN] = dict(preset[BUILT_IN])
     return {"paper_method": entry}
@@ -94,6 +122,7 @@ __all__ = [
     "METHODS",
     "built_in",
     "check_method",
+    "kinrefine_default",
     "method_metrics",
     "preset_keys",
     "with_method",

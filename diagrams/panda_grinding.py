@@ -180,8 +180,8 @@ class PandaGrindingScenario:
             point_refinement).
         max_session_time: simulated time limit of the session [s].
         method: "kinrefine" (these defaults) or "paper": the paper's method,
-            the keys of :data:`PAPER_METHOD` set over the file's or the
-            defaults (:mod:`kinrefine.diagrams.methods`).
+            each key of :data:`PAPER_METHOD` set where the scenario leaves
+            it at these defaults (:mod:`kinrefine.diagrams.methods`).
     """
 
     num_kernels: int = 30

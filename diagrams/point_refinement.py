@@ -275,8 +275,9 @@ class PointScenario:
             6 deg offset) also pushes along t_r, and at k2 = 1 /(N m) it
             drives the policy on its own while the operator pauses.
         method: "kinrefine" (these defaults) or "paper": the paper's method,
-            the keys of the variant's :data:`PAPER_METHOD` set over the
-            file's or the defaults (:mod:`kinrefine.diagrams.methods`).
+            each key of the variant's :data:`PAPER_METHOD` set where the
+            scenario leaves it at these defaults
+            (:mod:`kinrefine.diagrams.methods`).
     """
 
     variant: str = "a"

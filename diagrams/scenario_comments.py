@@ -183,8 +183,9 @@ DUAL_LWR_POLES = {
     "insertion_force_limit_N": "success: contact force below this [N]",
     "method": (
         "The method: kinrefine (these defaults) or paper, the paper's method "
-        "as written, whose preset (the module's PAPER_METHOD) overrides the "
-        "keys it names (docs/experiments/paper-method.md).",
+        "as written: its preset (the module's PAPER_METHOD) sets each key it "
+        "names that is left at these defaults (docs/experiments/"
+        "paper-method.md).",
         None,
     ),
 }
@@ -270,8 +271,9 @@ UR10_ASSEMBLY = {
     "max_session_time": "simulated limit of the guided session [s]",
     "method": (
         "The method: kinrefine (these defaults) or paper, the paper's method "
-        "as written, whose preset (the module's PAPER_METHOD) overrides the "
-        "keys it names (docs/experiments/paper-method.md).",
+        "as written: its preset (the module's PAPER_METHOD) sets each key it "
+        "names that is left at these defaults (docs/experiments/"
+        "paper-method.md).",
         None,
     ),
 }

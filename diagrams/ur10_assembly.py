@@ -230,8 +230,8 @@ class Ur10AssemblyScenario:
         operator, phase_controller: the hand and eq (18)'s gains.
         max_session_time: simulated limit of the guided session [s].
         method: "kinrefine" (these defaults) or "paper": the paper's method,
-            :data:`PAPER_METHOD` set over the file's or the defaults
-            (:mod:`kinrefine.diagrams.methods`).
+            :data:`PAPER_METHOD` (each key where the scenario leaves it at
+            these defaults; :mod:`kinrefine.diagrams.methods`).
     """
 
     num_kernels: int = 30

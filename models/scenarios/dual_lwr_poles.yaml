@@ -117,6 +117,6 @@ dual-lwr-poles:
   insertion_settle_s: 0.5        # simulated after it [s]
   insertion_force_limit_N: 20.0  # success: contact force below this [N]
   # The method: kinrefine (these defaults) or paper, the paper's method as
-  # written, whose preset (the module's PAPER_METHOD) overrides the keys it
-  # names (docs/experiments/paper-method.md).
+  # written: its preset (the module's PAPER_METHOD) sets each key it names
+  # that is left at these defaults (docs/experiments/paper-method.md).
   method: kinrefine

@@ -85,6 +85,6 @@ panda-grinding:
     reversal_threshold: 0.05
   max_session_time: 200.0        # simulated time limit of the session [s]
   # The method: kinrefine (these defaults) or paper, the paper's method as
-  # written, whose preset (the module's PAPER_METHOD) overrides the keys it
-  # names (docs/experiments/paper-method.md).
+  # written: its preset (the module's PAPER_METHOD) sets each key it names
+  # that is left at these defaults (docs/experiments/paper-method.md).
   method: kinrefine

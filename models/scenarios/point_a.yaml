@@ -95,6 +95,6 @@ point:
     nu_max: 2.0                      # |nu| limit
     reversal_threshold: 0.05
   # The method: kinrefine (these defaults) or paper, the paper's method as
-  # written, whose preset (the module's PAPER_METHOD) overrides the keys it
-  # names (docs/experiments/paper-method.md).
+  # written: its preset (the module's PAPER_METHOD) sets each key it names
+  # that is left at these defaults (docs/experiments/paper-method.md).
   method: kinrefine

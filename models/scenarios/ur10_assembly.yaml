@@ -113,6 +113,6 @@ ur10-assembly:
     reversal_threshold: 0.5          # a smaller nu against the direction is held at 0
   max_session_time: 130.0        # simulated limit of the guided session [s]
   # The method: kinrefine (these defaults) or paper, the paper's method as
-  # written, whose preset (the module's PAPER_METHOD) overrides the keys it
-  # names (docs/experiments/paper-method.md).
+  # written: its preset (the module's PAPER_METHOD) sets each key it names
+  # that is left at these defaults (docs/experiments/paper-method.md).
   method: kinrefine
