@@ -23,8 +23,12 @@ preset's value while the scenario leaves it at its kinrefine default; a key
 set to any other value keeps it** (``method: paper`` with ``learning_fraction:
 0.1`` runs the paper's method at kappa = 0.1, how the scan of kappa ran).  A
 value equal to the kinrefine default cannot be told from one left out, so it
-is replaced too.  Keys the preset does not name are the file's or the
-defaults, as with ``method: kinrefine``.
+is replaced too; a scenario whose defaults are resolved later (the point
+variants' None: the variant's value, which the shipped files spell out)
+says what its kinrefine value of a key is with a method
+``kinrefine_setting(key)``, and that value counts as the default as well.
+Keys the preset does not name are the file's or the defaults, as with
+``method: kinrefine``.
 
 Usage (in a scenario module)::
 
@@ -77,14 +81,20 @@ def with_method(scenario, preset: dict):
     Idempotent."""
     if check_method(scenario.method) != "paper":
         return scenario
-    schema = type(scenario)
     changes = {
         key: value
         for key, value in preset_keys(preset).items()
-        if getattr(scenario, key) == kinrefine_default(schema, key)
-        and getattr(scenario, key) != value
+        if _left_at_default(scenario, key) and getattr(scenario, key) != value
     }
     return dataclasses.replace(scenario, **changes) if changes else scenario
+
+
+def _left_at_default(scenario, key: str) -> bool:
+    value = getattr(scenario, key)
+    if value == kinrefine_default(type(scenario), key):
+        return True
+    resolved = getattr(scenario, "kinrefine_setting", None)
+    return resolved is not None and value == resolved(key)
 
 
 def built_in(scenario, preset: dict, name: str, default):

@@ -418,6 +418,22 @@ class PointScenario:
         value = getattr(self, name)
         return VARIANTS[self.variant]["learner"][name] if value is None else value
 
+    def kinrefine_setting(self, name: str):
+        """What the kinrefine method resolves key ``name`` to on this variant
+        (a key :data:`PAPER_METHOD` names): the variant's value of a key
+        left at None (:func:`kinrefine.diagrams.methods.with_method` treats
+        it as left at the default, as the shipped files spell it out)."""
+        variant = VARIANTS[self.variant]
+        if name in variant["learner"]:
+            return variant["learner"][name]
+        if name == "displacement":
+            return variant["displacement"]
+        if name == "translational_stiffness":
+            return list(variant["gains"].translational)
+        if name == "rotational_stiffness":
+            return list(variant["gains"].rotational)
+        raise KeyError(f"no kinrefine setting {name!r}")
+
     def impedance_gains(self) -> ImpedanceGains:
         """The Frenet-Serret stiffness: the variant's unless overridden."""
         gains = VARIANTS[self.variant]["gains"]
