@@ -125,7 +125,7 @@ PANDA_PIH_GAINS = ImpedanceGains((3000.0, 500.0, 500.0), (30.0, 10.0, 10.0))
 VELOCITY_PASS_GAINS = ImpedanceGains((3000.0, 3000.0, 3000.0), (30.0, 30.0, 30.0))
 """The velocity pass: the normal plane as stiff as the tangent (module doc)."""
 
-PAPER_METHOD = {"regressor": "kernel", "displacement": "d", "learning_fraction": 0.5}
+PAPER_METHOD = {"regressor": "kernel", "displacement": "d", "learning_fraction": 0.1}
 """The keys ``method: paper`` sets (:mod:`kinrefine.diagrams.methods`):
 eq (25) as written (the kernel vector x(s) of eq 10 as the regressor), the
 paper's d of eq (21), and the kappa that worked best with them in the scan

@@ -143,7 +143,7 @@ PAPER_METHOD = {
     "a": {
         "regressor": "kernel",
         "displacement": "d",
-        "learning_fraction": 0.25,
+        "learning_fraction": 0.1,
         "translational_stiffness": [3000.0, 500.0, 500.0],
     },
     "b": {
