@@ -133,7 +133,7 @@ FS_MIN_SPEED = 0.01
 LWR_GAINS = ImpedanceGains((500.0, 500.0, 500.0), (50.0, 50.0, 50.0))
 """The paper's bimanual set-up: equally compliant in all directions."""
 
-PAPER_METHOD = {"regressor": "kernel", "learning_fraction": 0.5}
+PAPER_METHOD = {"regressor": "kernel", "learning_fraction": 0.25}
 """The keys ``method: paper`` sets on :class:`DualLwrPolesScenario`
 (:mod:`kinrefine.diagrams.methods`): eq (25) as written (the kernel vector
 x(s) of eq 10 as the regressor) and the kappa that worked best with it in

@@ -119,7 +119,7 @@ PAPER_METHOD = {
     "regressor": "kernel",
     "displacement": "d",
     "pressing_compensation": False,
-    "learning_fraction": 0.1,
+    "learning_fraction": 0.025,
 }
 """The keys ``method: paper`` sets (:mod:`kinrefine.diagrams.methods`):
 eq (25) as written (the kernel vector x(s) of eq 10 as the regressor), the
