@@ -151,8 +151,9 @@ PAPER_METHOD = {
 """What ``method: paper`` sets (:mod:`kinrefine.diagrams.methods`): the
 part rigid on the peg (the compliant wrist is kinrefine's addition, the
 paper's robot is "stiff in all directions" with nothing between sensor and
-part), the contact kappa that worked best in the scan of
-``docs/experiments/paper-method.md``, and, with no scenario key of its own,
+part), the contact kappa (the kinrefine value: in the scan of
+``docs/experiments/paper-method.md`` 0.025 and 0.05 gave the same passes,
+the contact pass never started), and, with no scenario key of its own,
 eq (25) as written: the kernel vector x(s) of eq (10) as the regressor
 (the kinrefine method's is ``RlsParams``'s default, the filtered one).  The
 displacement is the paper's d' of eq (22) and the arm stiff, on either

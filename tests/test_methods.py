@@ -2,7 +2,8 @@
 :mod:`kinrefine.diagrams.methods`): each scenario's paper preset sets what
 it says, a bad method is refused naming the key, a scenario file with
 ``method: paper`` loads and runs the preset, and one short pass of each
-scenario in paper mode learns (slow: each is a session of 20-90 s).
+scenario in paper mode learns (slow: each is a session of 17-55 s of wall
+time on the shared 2-core machine, 4 min in all).
 
 The margins of the short runs are the first pass of the scan in
 ``docs/experiments/paper-method.md`` (the full default session in paper
