@@ -313,6 +313,8 @@ def _with_overrides(scenario, args):
     changes = {}
     if args.variant is not None:
         changes["variant"] = args.variant
+    if args.method is not None:
+        changes["method"] = args.method
     if args.displacement is not None:
         changes["displacement"] = args.displacement
     if args.learning_fraction is not None:
@@ -460,6 +462,8 @@ def _report_panda_pih(result) -> None:
 
 def _robot_scenario_options(scenario, args):
     """The flags that robot scenarios share, applied to their dataclass."""
+    if args.method is not None:
+        scenario.method = args.method
     if args.learning_fraction is not None:
         scenario.learning_fraction = args.learning_fraction
     if args.passes is not None:
@@ -655,6 +659,14 @@ def build_parser(full: bool = True) -> argparse.ArgumentParser:
         default=None,
         help="override the variant's displacement (eqs 21, 22, 24; d_normal: "
         "eq 21 with its position part normal to t_p)",
+    )
+    simulate.add_argument(
+        "--method",
+        choices=("kinrefine", "paper"),
+        default=None,
+        help="kinrefine (the defaults) or paper: the paper's method as "
+        "written (docs/experiments/paper-method.md; default: the scenario "
+        "file's, else kinrefine)",
     )
     simulate.add_argument(
         "--learning-fraction",
