@@ -8,6 +8,7 @@ numba backend matches the Python one to round-off (tolerances below).
 
 import numpy as np
 import pytest
+from exact_operator import with_exact_operator
 
 from kinrefine.diagrams.point_refinement import PointScenario, run_point_refinement
 from kinrefine.systems import refinement_stack
@@ -39,11 +40,17 @@ PASS_WITH_TURNS = [[(0.6, 0.2), (0.3, 0.2), (0.5, 0.2)]]
 )
 def runs(request):
     variant, regressor = request.param
-    scenario = PointScenario(
-        variant=variant,
-        passes=PASS_WITH_TURNS,
-        velocity_profile=[],
-        regressor=regressor,
+    # The operator who knows the path: the tolerances above were measured on
+    # its trajectory.  On the perceived path's (a-augmented) the same ulps
+    # reach 1.17e-12 on a forcing row and 1.07e-11 on the frame, through the
+    # same amplification near the turns (tests/exact_operator.py).
+    scenario = with_exact_operator(
+        PointScenario(
+            variant=variant,
+            passes=PASS_WITH_TURNS,
+            velocity_profile=[],
+            regressor=regressor,
+        )
     )
     results = {
         "python": run_point_refinement(

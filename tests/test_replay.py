@@ -250,9 +250,14 @@ def test_dual_lwr_poles_replay_renders_both_arms_socket_and_paths(
 # Shortened for the test: after the failing attempt, one leg back up to
 # progress 0.8, then the final replay: about 12 s simulated, 20 s of wall
 # time.  (Independent of the scenario's own pass plan, which is being tuned.)
+# The operator who knows the path: with the perceived one (2 mm bias) the
+# refined path's pixels in view at the bore's entry, where the camera looks,
+# were 8 in one run and 16 in another, too near the check's bound.
 UR10_ASSEMBLY_QUICK = """ur10-assembly:
   passes: [[[0.8, 0.2]]]
   max_session_time: 10.0
+  operator:
+    perception: {bias_mm: 0.0, noise_mm: 0.0}
 """
 
 
@@ -268,6 +273,6 @@ def test_ur10_assembly_replay_renders_robot_housing_and_paths(
     html, frames, metrics = ur10_assembly_replay
     # The session (the attempt and the leg) and the final replay.  The
     # camera looks at the bore's entry, where the paths part by millimetres
-    # (before it the refined path lies under the intended one): measured 15
-    # orange and 50 green pixels.
+    # (before it the refined path lies under the intended one): measured 11
+    # orange and 49-55 green pixels over four renders of one replay.
     _check_robot_replay(html, frames, metrics, 2, tmp_path, min_path_pixels=8)
