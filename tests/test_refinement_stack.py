@@ -183,9 +183,21 @@ def test_backend_option(dmp, monkeypatch):
         RefinementStack(dmp, **options, backend="numba")
 
 
-def _gain_port_session(dmp, K_l_source, backend):
-    """The stack with its K_l port fed by ``K_l_source`` (or unconnected, and
-    the same K_l as a parameter), pushed along the path for 1.5 s."""
+def _pushed_stack(
+    dmp,
+    backend,
+    *,
+    K_l,
+    push,
+    offset=(0.0, 0.0, 0.0),
+    gain_input=False,
+    K_l_source=None,
+):
+    """A simulator of the stack alone, its tool held at the policy's start
+    moved by ``offset`` [m] and pushed with ``push`` [N] along each world
+    axis; with ``gain_input`` its K_l port is declared and fed by
+    ``K_l_source`` if given (else left unconnected, ``K_l`` the parameter).
+    Returns (simulator, stack)."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
@@ -196,26 +208,33 @@ def _gain_port_session(dmp, K_l_source, backend):
             dmp,
             phase_mode="wrench",
             displacement="d",
-            rls_params=RlsParams(K_l=(20.0,) * 6),
-            gain_input=True,
+            rls_params=RlsParams(K_l=(K_l,) * 6),
+            gain_input=gain_input,
             backend=backend,
         )
     )
     initial = dmp.initial_state()
-    # A tool held 5 mm to the side and pushed along the path with 5 N.
-    p_WT = builder.AddSystem(
-        ConstantVectorSource(initial[0:3] + np.array((0.0, 0.005, 0.0)))
-    )
-    builder.Connect(p_WT.get_output_port(), stack.GetInputPort("p_WT"))
-    q_WT = builder.AddSystem(ConstantVectorSource(initial[6:10]))
-    builder.Connect(q_WT.get_output_port(), stack.GetInputPort("quaternion_WT"))
-    F_T = builder.AddSystem(ConstantVectorSource(np.array((0, 0, 0, 5.0, 5.0, 5.0))))
-    builder.Connect(F_T.get_output_port(), stack.GetInputPort("F_T"))
+    inputs = {
+        "p_WT": initial[0:3] + np.asarray(offset),
+        "quaternion_WT": initial[6:10],
+        "F_T": np.array((0.0, 0.0, 0.0, push, push, push)),
+    }
     if K_l_source is not None:
-        source = builder.AddSystem(ConstantVectorSource(np.asarray(K_l_source)))
-        builder.Connect(source.get_output_port(), stack.GetInputPort("K_l"))
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
+        inputs["K_l"] = np.asarray(K_l_source)
+    for name, value in inputs.items():
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(), stack.GetInputPort(name))
+    return Simulator(builder.Build()), stack
+
+
+def _gain_port_session(dmp, K_l_source, backend):
+    """The stack with its K_l port fed by ``K_l_source`` (or unconnected, and
+    the same K_l as a parameter), a tool held 5 mm to the side and pushed
+    along the path with 5 N for 1.5 s: the learned weights."""
+    simulator, stack = _pushed_stack(
+        dmp, backend, K_l=20.0, push=5.0, offset=(0.0, 0.005, 0.0),
+        gain_input=True, K_l_source=K_l_source,
+    )  # fmt: skip
     simulator.AdvanceTo(1.5)
     context = stack.GetMyContextFromRoot(simulator.get_context())
     return stack.GetOutputPort("weights").Eval(context).copy()
@@ -246,28 +265,7 @@ def _pushed_nu(dmp, backend, phase_gains=None):
     """nu of the first ticks under a constant push of 3 N along each axis,
     eq (18)'s gains set in the context first if given (two ticks: the
     tangent is still the initial frame's, the same in every run)."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
-
-    builder = DiagramBuilder()
-    stack = builder.AddSystem(
-        RefinementStack(
-            dmp,
-            phase_mode="wrench",
-            displacement="d",
-            rls_params=RlsParams(K_l=(0.0,) * 6),
-            backend=backend,
-        )
-    )
-    initial = dmp.initial_state()
-    q_WT = builder.AddSystem(ConstantVectorSource(initial[6:10]))
-    builder.Connect(q_WT.get_output_port(), stack.GetInputPort("quaternion_WT"))
-    p_WT = builder.AddSystem(ConstantVectorSource(initial[0:3]))
-    builder.Connect(p_WT.get_output_port(), stack.GetInputPort("p_WT"))
-    F_T = builder.AddSystem(ConstantVectorSource(np.array((0, 0, 0, 3.0, 3.0, 3.0))))
-    builder.Connect(F_T.get_output_port(), stack.GetInputPort("F_T"))
-    simulator = Simulator(builder.Build())
+    simulator, stack = _pushed_stack(dmp, backend, K_l=0.0, push=3.0)
     context = stack.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     if phase_gains is not None:
         stack.SetPhaseGains(context, *phase_gains)
