@@ -1,6 +1,6 @@
 """The phase loop of eq (18) checked in time on the full ur10-assembly station.
 
-The station (:func:`~kinrefine.diagrams.ur10_assembly.make_ur10_station`)
+The station (:func:`~kinrefine.diagrams.ur10_station.make_ur10_station`)
 runs its policy autonomously (the drive's push, eq 18 mapped onto
 nu_cmd = 1; learning off, K_l = 0) onto the housing's rim, which lies ahead
 along t_p: the loop of :mod:`kinrefine.analysis.phase_loop` closes through
@@ -39,7 +39,7 @@ from kinrefine.analysis.phase_loop import (
     critical_gain,
     oscillation_metrics,
 )
-from kinrefine.diagrams import ur10_assembly
+from kinrefine.diagrams import ur10_assembly, ur10_scenario, ur10_station
 from kinrefine.diagrams.station import start_station
 from kinrefine.diagrams.ur10_gain_schedule import (
     rim_contact,
@@ -72,8 +72,8 @@ runs on instead of stopping at the first 30 N."""
 def contact_progress(dmp, scenario) -> tuple[float, int, object]:
     """(progress, sample, rollout): where the nu = 1 rollout's E first reaches
     the housing's top face (the part's end face meets the rim)."""
-    top = ur10_assembly.housing_pose(scenario).translation()[2]
-    return rim_contact(dmp, top, ur10_assembly.TIME_STEP)
+    top = ur10_scenario.housing_pose(scenario).translation()[2]
+    return rim_contact(dmp, top, ur10_station.TIME_STEP)
 
 
 def station_loop_params(scenario, contact_force: float, dmp=None) -> PhaseLoopParams:
@@ -87,18 +87,18 @@ def station_loop_params(scenario, contact_force: float, dmp=None) -> PhaseLoopPa
     force, the damping d f_i, so c_env = d f_0 for the total f_0 (d = 5 s/m
     for both geometries).
     """
-    dmp = ur10_assembly.fit_policy(scenario) if dmp is None else dmp
+    dmp = ur10_scenario.fit_policy(scenario) if dmp is None else dmp
     # The part and the device's links below the sensor, which the
     # controller's model (the peg) leaves out; rigid, the peg stands for it.
     part_mass = 0.0
     if scenario.compliant_wrist:
-        part_mass = scenario.part_mass_kg + 3 * ur10_assembly.WRIST_LINK_MASS
+        part_mass = scenario.part_mass_kg + 3 * ur10_station.WRIST_LINK_MASS
     model, k_env = rim_phase_model(
         dmp,
-        top_z=ur10_assembly.housing_pose(scenario).translation()[2],
+        top_z=ur10_scenario.housing_pose(scenario).translation()[2],
         contact_stiffness=scenario.contact_stiffness,
         moving_mass_extra=part_mass,
-        time_step=ur10_assembly.TIME_STEP,
+        time_step=ur10_station.TIME_STEP,
         c_env=DEFAULT_DISSIPATION * positive_finite("contact_force", contact_force),
     )
     return PhaseLoopParams(
@@ -123,7 +123,7 @@ def check_scenario(
     """The default scenario with ``contact_stiffness``, eq (18)'s k1 (and k2,
     None: the scenario's), the reversal hysteresis off, no guided passes and
     no force guard (``compliant_wrist`` False: the part rigid on the peg)."""
-    base = ur10_assembly.Ur10AssemblyScenario()
+    base = ur10_scenario.Ur10AssemblyScenario()
     return dataclasses.replace(
         base,
         compliant_wrist=bool(compliant_wrist),
@@ -185,9 +185,9 @@ def run_station_check(
         k1_star, _ = predicted_critical_gain(contact_stiffness, compliant_wrist)
     k1 = positive_finite("factor", factor) * k1_star
     scenario = check_scenario(contact_stiffness, k1, compliant_wrist, k2)
-    dmp = ur10_assembly.fit_policy(scenario)
-    station = ur10_assembly.make_ur10_station(dmp, scenario)
-    run = start_station(station, ur10_assembly.solve_start_configuration)
+    dmp = ur10_scenario.fit_policy(scenario)
+    station = ur10_station.make_ur10_station(dmp, scenario)
+    run = start_station(station, ur10_station.solve_start_configuration)
     station.stack.SetGain(run.stack_context, np.zeros(6))
     station.drive.SetSpeed(run.drive_context, 1.0)
     wall = time.perf_counter()
@@ -242,9 +242,9 @@ def rotational_loop_params(k_env_rotational: float, scenario=None) -> PhaseLoopP
     k_robot [N m/rad], c_robot [N m s/rad], mass [kg m^2], path_speed
     [rad/s]; the critical gain is k2* [1/(N m)].
     """
-    scenario = ur10_assembly.Ur10AssemblyScenario() if scenario is None else scenario
-    dmp = ur10_assembly.fit_policy(scenario)
-    rollout = dmp.rollout(ur10_assembly.TIME_STEP, 1.0)
+    scenario = ur10_scenario.Ur10AssemblyScenario() if scenario is None else scenario
+    dmp = ur10_scenario.fit_policy(scenario)
+    rollout = dmp.rollout(ur10_station.TIME_STEP, 1.0)
     speeds = np.linalg.norm(rollout.w, axis=1)
     k = int(np.argmax(speeds))
     t_r = rollout.w[k] / speeds[k]
@@ -267,7 +267,7 @@ def rotational_loop_params(k_env_rotational: float, scenario=None) -> PhaseLoopP
         c_robot=2.0 * inertia * omega_n,
         mass=inertia,
         path_speed=float(speeds[k]),
-        update_period=ur10_assembly.TIME_STEP,
+        update_period=ur10_station.TIME_STEP,
         loop_delay_ticks=STATION_LOOP_DELAY_TICKS,
     )
 

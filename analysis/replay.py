@@ -45,7 +45,12 @@ from pydrake.math import RigidTransform, RotationMatrix
 from kinrefine.diagrams.dual_lwr import DualLwrPolesResult, add_dual_lwr_scene
 from kinrefine.diagrams.panda_grinding import PandaGrindingResult, add_grinding_scene
 from kinrefine.diagrams.panda_refinement import PandaPihResult, add_pih_scene
-from kinrefine.diagrams.ur10_assembly import Ur10AssemblyResult, add_ur10_scene
+from kinrefine.diagrams.ur10_assembly import (
+    Ur10AssemblyResult,
+)
+from kinrefine.diagrams.ur10_station import (
+    add_ur10_scene,
+)
 from kinrefine.models.files import atomic_write_text
 from kinrefine.systems.cdmp import IDX
 
@@ -564,7 +569,7 @@ def dual_lwr_poles_replay_html(
 
 def _add_ur10_scene(builder, scenario):
     """The ``ur10-assembly`` station's plant and SceneGraph
-    (:func:`~kinrefine.diagrams.ur10_assembly.add_ur10_scene`)."""
+    (:func:`~kinrefine.diagrams.ur10_station.add_ur10_scene`)."""
     scene = add_ur10_scene(builder, scenario)
     return scene["plant"], scene["scene_graph"], scene["robot"].model_instance
 

@@ -64,7 +64,13 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from kinrefine.diagrams import dual_lwr, panda_grinding, panda_refinement, ur10_assembly
+from kinrefine.diagrams import (
+    dual_lwr,
+    panda_grinding,
+    panda_refinement,
+    ur10_scenario,
+    ur10_station,
+)
 from kinrefine.diagrams.scenario_registry import ROBOT_SCENARIO_NAMES
 from kinrefine.diagrams.session import run_autonomously
 from kinrefine.models.demonstrations import peg_in_hole_approach
@@ -259,18 +265,18 @@ def _panda_grinding() -> ScenarioBench:
 
 
 def _ur10_assembly() -> ScenarioBench:
-    scenario = ur10_assembly.Ur10AssemblyScenario()
-    dmp = ur10_assembly.fit_policy(scenario)
+    scenario = ur10_scenario.Ur10AssemblyScenario()
+    dmp = ur10_scenario.fit_policy(scenario)
 
     def start(backend):
         with station_backend.station_backend(backend):
-            station = ur10_assembly.make_ur10_station(dmp, scenario)
-        run = ur10_assembly.start_run(station)
+            station = ur10_station.make_ur10_station(dmp, scenario)
+        run = ur10_station.start_run(station)
         _executing(run)
-        return _station_window(run, ur10_assembly.TIME_STEP)
+        return _station_window(run, ur10_station.TIME_STEP)
 
     def add_scene(builder):
-        scene = ur10_assembly.add_ur10_scene(builder, scenario)
+        scene = ur10_station.add_ur10_scene(builder, scenario)
         plant, robot = scene["plant"], scene["robot"]
         # The station's stiff arm gives the plant's actuators the drives'
         # reflected inertia (make_stiff_arm): the same plant needs it too.

@@ -36,7 +36,7 @@ from kinrefine.analysis.station_schedule import (
     StationJump,
     run_station_jump,
 )
-from kinrefine.diagrams import ur10_assembly
+from kinrefine.diagrams import ur10_scenario
 from kinrefine.diagrams.style import DOUBLE_COLUMN_WIDTH, paper_style, save_figure
 from kinrefine.diagrams.ur10_gain_schedule import UR10_LEARNING_BOUND
 from kinrefine.models.files import atomic_write_bytes
@@ -64,9 +64,9 @@ def quick_omissions() -> list[str]:
 
 def free_space_gains() -> dict:
     """K_l [m/N] in free guiding of the three schedules (module docstring)."""
-    scenario = ur10_assembly.Ur10AssemblyScenario()
-    dmp = ur10_assembly.fit_policy(scenario)
-    button = ur10_assembly.learning_gain(
+    scenario = ur10_scenario.Ur10AssemblyScenario()
+    dmp = ur10_scenario.fit_policy(scenario)
+    button = ur10_scenario.learning_gain(
         dmp, scenario, scenario.free_space_learning_fraction
     )[0] * min(FREE_SPACE_NU, 1.0)
     frozen = scheduled_gain(FREE_SPACE_K_ENV, FREE_SPACE_NU, GainSchedulerParams())
@@ -99,7 +99,7 @@ def free_space_gains() -> dict:
 def compute_schedule_report(quick: bool = False) -> dict:
     """The content of ``stability.json`` (module docstring)."""
     start = time.perf_counter()
-    dmp = ur10_assembly.fit_policy(ur10_assembly.Ur10AssemblyScenario())
+    dmp = ur10_scenario.fit_policy(ur10_scenario.Ur10AssemblyScenario())
     computed = pass_map_bound(
         AdmittanceLoopParams(), dmp, RlsParams(), nu_ref=UR10_LEARNING_BOUND.nu_ref
     )

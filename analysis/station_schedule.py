@@ -1,6 +1,6 @@
 """Eq (18)'s gains scheduled online on the full ur10-assembly station.
 
-The station (:func:`~kinrefine.diagrams.ur10_assembly.make_ur10_station`,
+The station (:func:`~kinrefine.diagrams.ur10_station.make_ur10_station`,
 the part rigid on the peg) runs its policy autonomously onto the housing's
 rim, as in :mod:`kinrefine.analysis.phase_station`, presses there, and the
 contact stiffens tenfold while it presses (every collision geometry of the
@@ -37,7 +37,7 @@ from pydrake.common.eigen_geometry import Quaternion
 
 from kinrefine.analysis.phase_loop import loop_model, oscillation_metrics
 from kinrefine.analysis.phase_station import check_scenario, station_loop_params
-from kinrefine.diagrams import ur10_assembly
+from kinrefine.diagrams import ur10_scenario, ur10_station
 from kinrefine.diagrams.station import start_station
 from kinrefine.models.environments import set_point_stiffness
 from kinrefine.models.validation import positive_finite
@@ -103,7 +103,7 @@ def station_phase_schedule(scenario, margin: float = 0.5) -> PhaseSchedule:
     scenario's k1 and k2."""
     params = station_loop_params(scenario, 1.0)
     model = dataclasses.replace(loop_model(params), c_env=0.0)
-    gains = ur10_assembly.Ur10AssemblyScenario().phase_controller
+    gains = ur10_scenario.Ur10AssemblyScenario().phase_controller
     return PhaseSchedule(model, margin=margin, k1_max=gains.k1, k2_max=gains.k2)
 
 
@@ -118,7 +118,7 @@ def jump_scenario(contact_stiffness: float, policy: str):
     """The pressing scenario of ``policy`` (module docstring)."""
     if policy not in POLICIES:
         raise ValueError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
-    base = ur10_assembly.Ur10AssemblyScenario().phase_controller
+    base = ur10_scenario.Ur10AssemblyScenario().phase_controller
     scenario = check_scenario(contact_stiffness, base.k1, compliant_wrist=False)
     if policy == "fixed":
         scenario = dataclasses.replace(
@@ -147,9 +147,9 @@ def run_station_jump(policy: str, jump: StationJump | None = None) -> dict:
     estimator_params = GainSchedulerParams(
         dimension=3, dead_zone=jump.dead_zone, phase=schedule
     )
-    dmp = ur10_assembly.fit_policy(scenario)
-    station = ur10_assembly.make_ur10_station(dmp, scenario)
-    run = start_station(station, ur10_assembly.solve_start_configuration)
+    dmp = ur10_scenario.fit_policy(scenario)
+    station = ur10_station.make_ur10_station(dmp, scenario)
+    run = start_station(station, ur10_station.solve_start_configuration)
     stack, stack_context = station.stack, run.stack_context
     stack.SetGain(stack_context, np.zeros(6))
     station.drive.SetSpeed(run.drive_context, 1.0)

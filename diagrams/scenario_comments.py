@@ -277,7 +277,7 @@ UR10_ASSEMBLY = {
         None,
     ),
 }
-"""kinrefine.diagrams.ur10_assembly.Ur10AssemblyScenario."""
+"""kinrefine.diagrams.ur10_scenario.Ur10AssemblyScenario."""
 
 COMMENTS = {"dual-lwr-poles": DUAL_LWR_POLES, "ur10-assembly": UR10_ASSEMBLY}
 """Scenario kind -> dotted key -> comment (``format_scenario``'s)."""
@@ -291,7 +291,7 @@ HEADERS = {
     ),
     "ur10-assembly": (
         "The actuator assembly of Section IV, experiment 3, on a UR10\n"
-        "(kinrefine.diagrams.ur10_assembly.Ur10AssemblyScenario; its field\n"
+        "(kinrefine.diagrams.ur10_scenario.Ur10AssemblyScenario; its field\n"
         "documentation and the module's give the reasons for each value).\n"
         + _run_line("ur10-assembly")
     ),

@@ -59,9 +59,11 @@ def _panda_grinding():
 
 
 def _ur10_assembly():
-    from kinrefine.diagrams.ur10_assembly import (
+    from kinrefine.diagrams.ur10_scenario import (
         Ur10AssemblyScenario,
         fit_policy,
+    )
+    from kinrefine.diagrams.ur10_station import (
         make_ur10_station,
     )
 

@@ -26,6 +26,8 @@ from kinrefine.diagrams import (
     panda_refinement,
     point_refinement,
     ur10_assembly,
+    ur10_scenario,
+    ur10_station,
 )
 from kinrefine.diagrams.methods import (
     METHODS,
@@ -45,7 +47,7 @@ ROBOTS = {
         panda_grinding.PandaGrindingScenario,
         panda_grinding.PAPER_METHOD,
     ),
-    "ur10-assembly": (ur10_assembly.Ur10AssemblyScenario, ur10_assembly.PAPER_METHOD),
+    "ur10-assembly": (ur10_scenario.Ur10AssemblyScenario, ur10_scenario.PAPER_METHOD),
     "dual-lwr-poles": (dual_lwr.DualLwrPolesScenario, dual_lwr.PAPER_METHOD),
 }
 SCHEMAS = [point_refinement.PointScenario] + [s for s, _ in ROBOTS.values()]
@@ -105,7 +107,7 @@ def test_the_paper_presets_are_the_papers_displacements_and_stiffnesses():
     assert dual_lwr.LWR_GAINS.rotational == (50.0, 50.0, 50.0)
     # No compensation the paper does not describe.
     assert panda_grinding.PAPER_METHOD["pressing_compensation"] is False
-    assert ur10_assembly.PAPER_METHOD["compliant_wrist"] is False
+    assert ur10_scenario.PAPER_METHOD["compliant_wrist"] is False
 
 
 @pytest.mark.parametrize("schema", SCHEMAS, ids=lambda s: s.__name__)
@@ -144,11 +146,11 @@ def test_a_shipped_point_file_switched_to_paper_runs_the_preset(stem, tmp_path):
 
 
 def test_a_key_set_alongside_method_paper_is_kept():
-    scenario = ur10_assembly.Ur10AssemblyScenario(method="paper", learning_fraction=0.1)
-    run = with_method(scenario, ur10_assembly.PAPER_METHOD)
+    scenario = ur10_scenario.Ur10AssemblyScenario(method="paper", learning_fraction=0.1)
+    run = with_method(scenario, ur10_scenario.PAPER_METHOD)
     assert run.learning_fraction == 0.1
     assert run.compliant_wrist is False
-    entry = method_metrics(run, ur10_assembly.PAPER_METHOD)["paper_method"]
+    entry = method_metrics(run, ur10_scenario.PAPER_METHOD)["paper_method"]
     assert entry["kept"] == {"learning_fraction": 0.1}
     assert entry["built_in"] == {"regressor": "kernel"}
 
@@ -157,9 +159,9 @@ def test_the_ur10_paper_station_learns_with_the_kernel_vector_and_a_rigid_part()
     # The UR10's regressor has no scenario key: the station reads it from
     # the method (PAPER_METHOD["built_in"]).
     for method, regressor in (("kinrefine", "filtered"), ("paper", "kernel")):
-        scenario = ur10_assembly.Ur10AssemblyScenario(method=method, passes=[])
-        station = ur10_assembly.make_ur10_station(
-            ur10_assembly.fit_policy(scenario), scenario
+        scenario = ur10_scenario.Ur10AssemblyScenario(method=method, passes=[])
+        station = ur10_station.make_ur10_station(
+            ur10_scenario.fit_policy(scenario), scenario
         )
         assert station.stack.params.regressor == regressor
         assert (station.compliant is None) == (method == "paper")
@@ -261,7 +263,7 @@ def test_one_paper_pass_of_panda_grinding():
 
 @pytest.mark.slow
 def test_one_paper_pass_of_ur10_assembly():
-    scenario = _first_pass(ur10_assembly.Ur10AssemblyScenario(method="paper"))
+    scenario = _first_pass(ur10_scenario.Ur10AssemblyScenario(method="paper"))
     result = ur10_assembly.run_ur10_assembly(scenario)
     assert result.metrics["scenario"]["compliant_wrist"] is False
     assert result.metrics["paper_method"]["built_in"] == {"regressor": "kernel"}

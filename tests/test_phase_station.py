@@ -3,7 +3,9 @@
 import pytest
 
 from kinrefine.analysis import phase_station
-from kinrefine.diagrams.ur10_assembly import Ur10AssemblyScenario
+from kinrefine.diagrams.ur10_scenario import (
+    Ur10AssemblyScenario,
+)
 
 
 def test_the_check_scenario_changes_only_what_the_check_needs():

@@ -20,7 +20,9 @@ from kinrefine.diagrams.scenario_files import (
     scenario_kind,
     shipped_scenarios,
 )
-from kinrefine.diagrams.ur10_assembly import Ur10AssemblyScenario
+from kinrefine.diagrams.ur10_scenario import (
+    Ur10AssemblyScenario,
+)
 
 
 def test_shipped_files_are_the_builtin_scenarios():

@@ -13,7 +13,7 @@ from kinrefine.analysis.station_schedule import (
     run_station_jump,
     station_phase_schedule,
 )
-from kinrefine.diagrams import ur10_assembly
+from kinrefine.diagrams import ur10_assembly, ur10_scenario
 from kinrefine.diagrams.scenario_files import scenario_from_document
 from kinrefine.diagrams.ur10_gain_schedule import UR10_LEARNING_BOUND
 from kinrefine.systems.phase_bound import delayed_crossing_gain
@@ -24,7 +24,7 @@ from kinrefine.systems.rls_learner import RlsParams
 def test_ur10_learning_bound_is_the_pass_map_it_names():
     # The shipped table is the pass map of ur10-assembly's learner on the
     # UR10's normal loop, rounded to 4 significant digits (5e-4 relative).
-    dmp = ur10_assembly.fit_policy(ur10_assembly.Ur10AssemblyScenario())
+    dmp = ur10_scenario.fit_policy(ur10_scenario.Ur10AssemblyScenario())
     computed = pass_map_bound(
         AdmittanceLoopParams(), dmp, RlsParams(), nu_ref=UR10_LEARNING_BOUND.nu_ref
     )
@@ -85,7 +85,7 @@ def test_rim_press_through_a_tenfold_stiffening(policy):
 
 
 def test_the_replay_meets_the_contact_the_session_ended_on():
-    base = ur10_assembly.Ur10AssemblyScenario()
+    base = ur10_scenario.Ur10AssemblyScenario()
     assert ur10_assembly.contact_after_session(base, True) is base
     jumping = dataclasses.replace(base, stiffness_jump_factor=10.0)
     assert ur10_assembly.contact_after_session(jumping, False) is jumping

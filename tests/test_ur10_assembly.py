@@ -22,17 +22,21 @@ from default_metrics import as_written, differences, expected
 from pydrake.math import RigidTransform, RotationMatrix
 
 from kinrefine.diagrams.ur10_assembly import (
-    Ur10AssemblyScenario,
     contact_oscillation,
+    run_ur10_assembly,
+    write_outputs,
+)
+from kinrefine.diagrams.ur10_scenario import (
+    Ur10AssemblyScenario,
     fit_policy,
     housing_pose,
     intended_path,
+    scheduled_gain,
+)
+from kinrefine.diagrams.ur10_station import (
     make_ur10_station,
     part_obj,
-    run_ur10_assembly,
-    scheduled_gain,
     start_run,
-    write_outputs,
 )
 from kinrefine.systems.human_operator import OperatorParams
 from kinrefine.systems.operator_perception import OperatorPerception

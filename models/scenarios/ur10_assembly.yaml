@@ -1,5 +1,5 @@
 # The actuator assembly of Section IV, experiment 3, on a UR10
-# (kinrefine.diagrams.ur10_assembly.Ur10AssemblyScenario; its field
+# (kinrefine.diagrams.ur10_scenario.Ur10AssemblyScenario; its field
 # documentation and the module's give the reasons for each value).
 # Copy, edit, run:
 #
