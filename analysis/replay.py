@@ -42,7 +42,12 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 
-from kinrefine.diagrams.dual_lwr import DualLwrPolesResult, add_dual_lwr_scene
+from kinrefine.diagrams.dual_lwr import (
+    DualLwrPolesResult,
+)
+from kinrefine.diagrams.dual_lwr_station import (
+    add_dual_lwr_scene,
+)
 from kinrefine.diagrams.panda_grinding import PandaGrindingResult, add_grinding_scene
 from kinrefine.diagrams.panda_refinement import PandaPihResult, add_pih_scene
 from kinrefine.diagrams.ur10_assembly import (

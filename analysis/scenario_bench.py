@@ -66,6 +66,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from kinrefine.diagrams import (
     dual_lwr,
+    dual_lwr_station,
     panda_grinding,
     panda_refinement,
     ur10_scenario,
@@ -333,7 +334,7 @@ def _dual_lwr_poles() -> ScenarioBench:
         "displacement, eq 23; nothing moves it without a hand), the learner "
         "on, no contact; plant and controllers at 0.5 ms",
         start=start,
-        add_scene=lambda builder: dual_lwr.add_dual_lwr_scene(
+        add_scene=lambda builder: dual_lwr_station.add_dual_lwr_scene(
             builder, station_scenario
         )["plant"],
     )

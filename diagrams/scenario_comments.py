@@ -101,7 +101,7 @@ PHASE_CONTROLLER = {
 
 DUAL_LWR_POLES = {
     "station": (
-        "The bimanual station (kinrefine.diagrams.dual_lwr.DualLwrScenario): "
+        "The bimanual station (kinrefine.diagrams.dual_lwr_scenario.DualLwrScenario): "
         "two KUKA LWR 4 arms, pole 1's tip (tool 1) 'gap' before the socket "
         "on pole 2 (tool 2), controlled in absolute and relative coordinates.",
         None,

@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from kinrefine.diagrams.dual_lwr import DualLwrScenario, Push, simulate_dual_lwr
+from kinrefine.diagrams.dual_lwr_scenario import (
+    DualLwrScenario,
+)
+from kinrefine.diagrams.dual_lwr_station import (
+    Push,
+    simulate_dual_lwr,
+)
 from kinrefine.models.quaternions import quat_exp, quat_multiply
 from kinrefine.systems.dual_arm import (
     PoseMotion,

@@ -14,12 +14,14 @@ from exact_operator import with_exact_operator
 
 from kinrefine.diagrams.dual_lwr import (
     DualLwrPolesScenario,
-    fit_policies,
     held_tool_path,
     insert_poles,
     intended_absolute_path,
-    relative_pose,
     run_dual_lwr_poles,
+)
+from kinrefine.diagrams.dual_lwr_scenario import (
+    fit_policies,
+    relative_pose,
 )
 from kinrefine.systems.dual_arm import absolute_relative_poses
 

@@ -22,6 +22,7 @@ import pytest
 from kinrefine.cli import main
 from kinrefine.diagrams import (
     dual_lwr,
+    dual_lwr_scenario,
     panda_grinding,
     panda_refinement,
     point_refinement,
@@ -103,8 +104,8 @@ def test_the_paper_presets_are_the_papers_displacements_and_stiffnesses():
     assert panda_grinding.PAPER_METHOD["displacement"] == "d"
     for gains in (panda_refinement.PANDA_PIH_GAINS, panda_grinding.GRINDING_GAINS):
         assert gains.translational == (3000.0, 500.0, 500.0)
-    assert dual_lwr.LWR_GAINS.translational == (500.0, 500.0, 500.0)
-    assert dual_lwr.LWR_GAINS.rotational == (50.0, 50.0, 50.0)
+    assert dual_lwr_scenario.LWR_GAINS.translational == (500.0, 500.0, 500.0)
+    assert dual_lwr_scenario.LWR_GAINS.rotational == (50.0, 50.0, 50.0)
     # No compensation the paper does not describe.
     assert panda_grinding.PAPER_METHOD["pressing_compensation"] is False
     assert ur10_scenario.PAPER_METHOD["compliant_wrist"] is False

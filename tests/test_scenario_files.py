@@ -7,7 +7,9 @@ import shutil
 import pytest
 
 from kinrefine.cli import main
-from kinrefine.diagrams.dual_lwr import DualLwrPolesScenario
+from kinrefine.diagrams.dual_lwr import (
+    DualLwrPolesScenario,
+)
 from kinrefine.diagrams.panda_grinding import PandaGrindingScenario
 from kinrefine.diagrams.panda_refinement import PandaPihScenario
 from kinrefine.diagrams.point_refinement import PointScenario

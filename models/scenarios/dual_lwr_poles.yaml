@@ -10,9 +10,10 @@
 # Generated from the dataclass's defaults (kinrefine.diagrams.
 # scenario_comments); edit a copy, not this file.
 dual-lwr-poles:
-  # The bimanual station (kinrefine.diagrams.dual_lwr.DualLwrScenario): two
-  # KUKA LWR 4 arms, pole 1's tip (tool 1) 'gap' before the socket on pole 2
-  # (tool 2), controlled in absolute and relative coordinates.
+  # The bimanual station
+  # (kinrefine.diagrams.dual_lwr_scenario.DualLwrScenario): two KUKA LWR 4
+  # arms, pole 1's tip (tool 1) 'gap' before the socket on pole 2 (tool 2),
+  # controlled in absolute and relative coordinates.
   station:
     spacing: 1.2                     # between the arms' mounts [m]
     start_position: [0.5, 0.0, 0.5]  # absolute frame at the start, in W [m]
