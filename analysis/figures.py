@@ -302,7 +302,9 @@ def _convergence_source() -> _Source:
 
 
 def _panda_pih_source(quick: bool) -> _Source:
-    from kinrefine.diagrams.panda_refinement import PandaPihScenario
+    from kinrefine.diagrams.panda_pih_scenario import (
+        PandaPihScenario,
+    )
 
     scenario = PandaPihScenario()
     changes = {}

@@ -49,7 +49,12 @@ from kinrefine.diagrams.dual_lwr_station import (
     add_dual_lwr_scene,
 )
 from kinrefine.diagrams.panda_grinding import PandaGrindingResult, add_grinding_scene
-from kinrefine.diagrams.panda_refinement import PandaPihResult, add_pih_scene
+from kinrefine.diagrams.panda_pih_station import (
+    add_pih_scene,
+)
+from kinrefine.diagrams.panda_refinement import (
+    PandaPihResult,
+)
 from kinrefine.diagrams.ur10_assembly import (
     Ur10AssemblyResult,
 )

@@ -68,6 +68,8 @@ from kinrefine.diagrams import (
     dual_lwr,
     dual_lwr_station,
     panda_grinding,
+    panda_pih_scenario,
+    panda_pih_station,
     panda_refinement,
     ur10_scenario,
     ur10_station,
@@ -194,14 +196,14 @@ def _executing(run) -> None:
 
 def _panda_pih() -> tuple[ScenarioBench, Callable[[str | None], TimedWindow]]:
     """The ``panda-pih`` row and the start of its guided pass."""
-    scenario = panda_refinement.PandaPihScenario()
+    scenario = panda_pih_scenario.PandaPihScenario()
     demo = peg_in_hole_approach()
     dmp = CartesianDmp.fit(demo.t, demo.p, demo.q, num_kernels=scenario.num_kernels)
 
     def build(backend):
         with station_backend.station_backend(backend):
-            station = panda_refinement.make_panda_station(dmp, scenario)
-        return station, panda_refinement.start_run(station)
+            station = panda_pih_station.make_panda_station(dmp, scenario)
+        return station, panda_pih_station.start_run(station)
 
     def free(backend):
         _, run = build(backend)
@@ -231,7 +233,7 @@ def _panda_pih() -> tuple[ScenarioBench, Callable[[str | None], TimedWindow]]:
         "(nu_cmd = 1, K_l = 0), the peg above the plate (it reaches it at "
         "4.4 s)",
         start=free,
-        add_scene=lambda builder: panda_refinement.add_pih_scene(
+        add_scene=lambda builder: panda_pih_station.add_pih_scene(
             builder, scenario, dmp
         )["plant"],
         target_realtime_factor=TARGET_REALTIME_FACTOR,

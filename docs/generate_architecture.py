@@ -35,8 +35,10 @@ def _point(fused: bool):
 
 
 def _panda_pih():
-    from kinrefine.diagrams.panda_refinement import (
+    from kinrefine.diagrams.panda_pih_scenario import (
         PandaPihScenario,
+    )
+    from kinrefine.diagrams.panda_pih_station import (
         make_panda_station,
     )
     from kinrefine.models.demonstrations import peg_in_hole_approach

@@ -24,6 +24,7 @@ from kinrefine.diagrams import (
     dual_lwr,
     dual_lwr_scenario,
     panda_grinding,
+    panda_pih_scenario,
     panda_refinement,
     point_refinement,
     ur10_assembly,
@@ -43,7 +44,7 @@ from kinrefine.diagrams.scenario_files import (
 )
 
 ROBOTS = {
-    "panda-pih": (panda_refinement.PandaPihScenario, panda_refinement.PAPER_METHOD),
+    "panda-pih": (panda_pih_scenario.PandaPihScenario, panda_pih_scenario.PAPER_METHOD),
     "panda-grinding": (
         panda_grinding.PandaGrindingScenario,
         panda_grinding.PAPER_METHOD,
@@ -100,9 +101,9 @@ def test_the_paper_presets_are_the_papers_displacements_and_stiffnesses():
     assert point["a"]["translational_stiffness"] == [3000.0, 500.0, 500.0]
     assert point["c"]["translational_stiffness"] == [500.0, 500.0, 500.0]
     assert point["c"]["rotational_stiffness"] == [50.0, 50.0, 50.0]
-    assert panda_refinement.PAPER_METHOD["displacement"] == "d"
+    assert panda_pih_scenario.PAPER_METHOD["displacement"] == "d"
     assert panda_grinding.PAPER_METHOD["displacement"] == "d"
-    for gains in (panda_refinement.PANDA_PIH_GAINS, panda_grinding.GRINDING_GAINS):
+    for gains in (panda_pih_scenario.PANDA_PIH_GAINS, panda_grinding.GRINDING_GAINS):
         assert gains.translational == (3000.0, 500.0, 500.0)
     assert dual_lwr_scenario.LWR_GAINS.translational == (500.0, 500.0, 500.0)
     assert dual_lwr_scenario.LWR_GAINS.rotational == (50.0, 50.0, 50.0)
@@ -246,7 +247,7 @@ def _first_pass(scenario):
 
 @pytest.mark.slow
 def test_one_paper_pass_of_panda_pih():
-    scenario = panda_refinement.PandaPihScenario(method="paper")
+    scenario = panda_pih_scenario.PandaPihScenario(method="paper")
     scenario = dataclasses.replace(_first_pass(scenario), velocity_profile=[])
     result = panda_refinement.run_panda_pih(scenario)
     assert result.metrics["scenario"]["regressor"] == "kernel"

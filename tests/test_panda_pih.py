@@ -15,9 +15,11 @@ import numpy as np
 import pytest
 from default_metrics import as_written, differences, expected
 
-from kinrefine.diagrams.panda_refinement import (
+from kinrefine.diagrams.panda_pih_scenario import (
     PandaPihScenario,
     grasp_displacement,
+)
+from kinrefine.diagrams.panda_refinement import (
     run_panda_pih,
 )
 from kinrefine.systems.autonomous_drive import virtual_push

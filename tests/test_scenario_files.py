@@ -11,7 +11,9 @@ from kinrefine.diagrams.dual_lwr import (
     DualLwrPolesScenario,
 )
 from kinrefine.diagrams.panda_grinding import PandaGrindingScenario
-from kinrefine.diagrams.panda_refinement import PandaPihScenario
+from kinrefine.diagrams.panda_pih_scenario import (
+    PandaPihScenario,
+)
 from kinrefine.diagrams.point_refinement import PointScenario
 from kinrefine.diagrams.scenario_files import (
     ScenarioFileError,

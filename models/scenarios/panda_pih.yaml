@@ -1,5 +1,5 @@
 # The Panda peg-in-hole refinement of Section IV, experiment 1
-# (kinrefine.diagrams.panda_refinement.PandaPihScenario; its field
+# (kinrefine.diagrams.panda_pih_scenario.PandaPihScenario; its field
 # documentation and the module's give the reasons for each value).  Copy,
 # edit, run:
 #
