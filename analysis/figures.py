@@ -335,7 +335,9 @@ def _panda_pih_source(quick: bool) -> _Source:
 
 
 def _panda_grinding_source(quick: bool) -> _Source:
-    from kinrefine.diagrams.panda_grinding import PandaGrindingScenario
+    from kinrefine.diagrams.panda_grinding_scenario import (
+        PandaGrindingScenario,
+    )
 
     scenario = PandaGrindingScenario()
     changes = {}

@@ -48,7 +48,12 @@ from kinrefine.diagrams.dual_lwr import (
 from kinrefine.diagrams.dual_lwr_station import (
     add_dual_lwr_scene,
 )
-from kinrefine.diagrams.panda_grinding import PandaGrindingResult, add_grinding_scene
+from kinrefine.diagrams.panda_grinding import (
+    PandaGrindingResult,
+)
+from kinrefine.diagrams.panda_grinding_station import (
+    add_grinding_scene,
+)
 from kinrefine.diagrams.panda_pih_station import (
     add_pih_scene,
 )

@@ -68,6 +68,8 @@ from kinrefine.diagrams import (
     dual_lwr,
     dual_lwr_station,
     panda_grinding,
+    panda_grinding_scenario,
+    panda_grinding_station,
     panda_pih_scenario,
     panda_pih_station,
     panda_refinement,
@@ -242,16 +244,16 @@ def _panda_pih() -> tuple[ScenarioBench, Callable[[str | None], TimedWindow]]:
 
 
 def _panda_grinding() -> ScenarioBench:
-    scenario = panda_grinding.PandaGrindingScenario()
-    dmp = panda_grinding.fit_policy(scenario)
+    scenario = panda_grinding_scenario.PandaGrindingScenario()
+    dmp = panda_grinding_scenario.fit_policy(scenario)
 
     def start(backend):
         # The session's initial replay: the first shoe's policy on the second.
         with station_backend.station_backend(backend):
-            station = panda_grinding.make_grinding_station(
+            station = panda_grinding_station.make_grinding_station(
                 dmp, scenario, shoe_variant="second", with_operator=False
             )
-        run = panda_grinding.start_run(station, operator_holds=False)
+        run = panda_grinding_station.start_run(station, operator_holds=False)
         _executing(run)
         return _station_window(run, panda_grinding.TIME_STEP)
 
@@ -260,7 +262,7 @@ def _panda_grinding() -> ScenarioBench:
         "(nu_cmd = 1, K_l = 0), the drum pressing the second shoe from the "
         "first instant (the session's initial replay)",
         start=start,
-        add_scene=lambda builder: panda_grinding.add_grinding_scene(
+        add_scene=lambda builder: panda_grinding_station.add_grinding_scene(
             builder, scenario, "second"
         )["plant"],
         target_realtime_factor=TARGET_REALTIME_FACTOR,

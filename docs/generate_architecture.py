@@ -50,9 +50,11 @@ def _panda_pih():
 
 
 def _panda_grinding():
-    from kinrefine.diagrams.panda_grinding import (
+    from kinrefine.diagrams.panda_grinding_scenario import (
         PandaGrindingScenario,
         fit_policy,
+    )
+    from kinrefine.diagrams.panda_grinding_station import (
         make_grinding_station,
     )
 

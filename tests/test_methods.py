@@ -24,6 +24,7 @@ from kinrefine.diagrams import (
     dual_lwr,
     dual_lwr_scenario,
     panda_grinding,
+    panda_grinding_scenario,
     panda_pih_scenario,
     panda_refinement,
     point_refinement,
@@ -46,8 +47,8 @@ from kinrefine.diagrams.scenario_files import (
 ROBOTS = {
     "panda-pih": (panda_pih_scenario.PandaPihScenario, panda_pih_scenario.PAPER_METHOD),
     "panda-grinding": (
-        panda_grinding.PandaGrindingScenario,
-        panda_grinding.PAPER_METHOD,
+        panda_grinding_scenario.PandaGrindingScenario,
+        panda_grinding_scenario.PAPER_METHOD,
     ),
     "ur10-assembly": (ur10_scenario.Ur10AssemblyScenario, ur10_scenario.PAPER_METHOD),
     "dual-lwr-poles": (dual_lwr.DualLwrPolesScenario, dual_lwr.PAPER_METHOD),
@@ -102,13 +103,16 @@ def test_the_paper_presets_are_the_papers_displacements_and_stiffnesses():
     assert point["c"]["translational_stiffness"] == [500.0, 500.0, 500.0]
     assert point["c"]["rotational_stiffness"] == [50.0, 50.0, 50.0]
     assert panda_pih_scenario.PAPER_METHOD["displacement"] == "d"
-    assert panda_grinding.PAPER_METHOD["displacement"] == "d"
-    for gains in (panda_pih_scenario.PANDA_PIH_GAINS, panda_grinding.GRINDING_GAINS):
+    assert panda_grinding_scenario.PAPER_METHOD["displacement"] == "d"
+    for gains in (
+        panda_pih_scenario.PANDA_PIH_GAINS,
+        panda_grinding_scenario.GRINDING_GAINS,
+    ):
         assert gains.translational == (3000.0, 500.0, 500.0)
     assert dual_lwr_scenario.LWR_GAINS.translational == (500.0, 500.0, 500.0)
     assert dual_lwr_scenario.LWR_GAINS.rotational == (50.0, 50.0, 50.0)
     # No compensation the paper does not describe.
-    assert panda_grinding.PAPER_METHOD["pressing_compensation"] is False
+    assert panda_grinding_scenario.PAPER_METHOD["pressing_compensation"] is False
     assert ur10_scenario.PAPER_METHOD["compliant_wrist"] is False
 
 
@@ -256,7 +260,7 @@ def test_one_paper_pass_of_panda_pih():
 
 @pytest.mark.slow
 def test_one_paper_pass_of_panda_grinding():
-    scenario = panda_grinding.PandaGrindingScenario(method="paper")
+    scenario = panda_grinding_scenario.PandaGrindingScenario(method="paper")
     scenario = dataclasses.replace(_first_pass(scenario), velocity_profile=[])
     result = panda_grinding.run_panda_grinding(scenario, first_shoe_replay=False)
     assert result.metrics["scenario"]["pressing_compensation"] is False

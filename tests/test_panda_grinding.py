@@ -18,15 +18,19 @@ import pytest
 from exact_operator import with_exact_operator
 
 from kinrefine.diagrams.panda_grinding import (
+    run_panda_grinding,
+    smoothed_force,
+)
+from kinrefine.diagrams.panda_grinding_scenario import (
     DRUM_FACE_OFFSET,
     PandaGrindingScenario,
     fit_policy,
     grinding_demonstration,
     intended_path,
-    make_grinding_station,
     path_timing,
-    run_panda_grinding,
-    smoothed_force,
+)
+from kinrefine.diagrams.panda_grinding_station import (
+    make_grinding_station,
     solve_start_configuration,
     start_run,
 )
@@ -191,7 +195,9 @@ def test_nothing_is_nan(session):
 
 @pytest.mark.slow
 def test_outputs_are_written(session, tmp_path):
-    from kinrefine.diagrams.panda_grinding import write_outputs
+    from kinrefine.diagrams.panda_grinding import (
+        write_outputs,
+    )
 
     written = {p.name: p for p in write_outputs(session, tmp_path)}
     # The file holds the session's metrics, exactly (JSON's types).

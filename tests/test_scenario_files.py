@@ -10,7 +10,9 @@ from kinrefine.cli import main
 from kinrefine.diagrams.dual_lwr import (
     DualLwrPolesScenario,
 )
-from kinrefine.diagrams.panda_grinding import PandaGrindingScenario
+from kinrefine.diagrams.panda_grinding_scenario import (
+    PandaGrindingScenario,
+)
 from kinrefine.diagrams.panda_pih_scenario import (
     PandaPihScenario,
 )

@@ -1,5 +1,5 @@
 # The Panda shoe-grinding transfer of Section IV, experiment 2
-# (kinrefine.diagrams.panda_grinding.PandaGrindingScenario; its field
+# (kinrefine.diagrams.panda_grinding_scenario.PandaGrindingScenario; its field
 # documentation and the module's give the reasons for each value).  Copy,
 # edit, run:
 #
