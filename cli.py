@@ -247,7 +247,9 @@ def command_simulate(args) -> int:
             )
         _check_simulate_flags(args.scenario, args)
 
-    from kinrefine.diagrams.point_refinement import PointScenario
+    from kinrefine.diagrams.point_scenario import (
+        PointScenario,
+    )
     from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 
     if args.scenario_file is not None:

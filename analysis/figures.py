@@ -233,7 +233,9 @@ def _changed(scenario, changes: dict):
 
 # ----------------------------------------------------------------- sources
 def _point_source(variant: str, quick: bool) -> _Source:
-    from kinrefine.diagrams.point_refinement import PointScenario
+    from kinrefine.diagrams.point_scenario import (
+        PointScenario,
+    )
 
     scenario = PointScenario(variant=variant)
     changes = {}

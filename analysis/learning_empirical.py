@@ -37,10 +37,12 @@ from kinrefine.analysis.learning_loop import (
 )
 from kinrefine.analysis.stability import bisect_stable_gain
 from kinrefine.diagrams.point_refinement import (
-    PointScenario,
-    bump,
     make_point_diagram,
     place_tool_at_start,
+)
+from kinrefine.diagrams.point_scenario import (
+    PointScenario,
+    bump,
 )
 from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.models.validation import positive_finite

@@ -50,8 +50,10 @@ import numpy as np
 
 from kinrefine.analysis import pass_map
 from kinrefine.diagrams.point_refinement import (
-    PointScenario,
     run_point_refinement,
+)
+from kinrefine.diagrams.point_scenario import (
+    PointScenario,
     target_path_for,
 )
 from kinrefine.diagrams.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure

@@ -48,7 +48,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kinrefine.diagrams.point_refinement import FS_MIN_SPEED
+from kinrefine.diagrams.point_scenario import (
+    FS_MIN_SPEED,
+)
 from kinrefine.systems.cdmp import IDX, CartesianDmp, StepWeights
 from kinrefine.systems.displacements import normal_plane_displacement
 from kinrefine.systems.rls_learner import (

@@ -1,5 +1,5 @@
-"""The Panda shoe-grinding station (Section IV, experiment 2): the station
-of :func:`make_grinding_station`.
+"""The Panda shoe-grinding station (Section IV, experiment 2), built by
+:func:`make_grinding_station`.
 
 A MultibodyPlant (1 ms) and SceneGraph with the Panda
 (:func:`~kinrefine.models.panda.add_panda`), the

@@ -3,7 +3,7 @@
 A scenario file has one top-level key, the scenario's kind (the name
 ``kinrefine simulate`` takes), holding the fields of that kind's dataclass::
 
-    point:                 # kinrefine.diagrams.point_refinement.PointScenario
+    point:                 # kinrefine.diagrams.point_scenario.PointScenario
       variant: b
       passes:
       - [[0.6, 0.15], [0.3, 0.15], [1.0, 0.15]]
@@ -127,7 +127,7 @@ def load_scenario(path):
 
     Returns:
         The scenario, e.g. a
-        :class:`~kinrefine.diagrams.point_refinement.PointScenario` for a
+        :class:`~kinrefine.diagrams.point_scenario.PointScenario` for a
         file whose top-level key is ``point``.
 
     Raises:

@@ -25,7 +25,12 @@ DOCS = Path(__file__).resolve().parent
 
 
 def _point(fused: bool):
-    from kinrefine.diagrams.point_refinement import PointScenario, make_point_diagram
+    from kinrefine.diagrams.point_refinement import (
+        make_point_diagram,
+    )
+    from kinrefine.diagrams.point_scenario import (
+        PointScenario,
+    )
     from kinrefine.models.demonstrations import peg_in_hole_approach
     from kinrefine.systems.cdmp import CartesianDmp
 

@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from kinrefine import cli
-from kinrefine.diagrams import point_refinement
+from kinrefine.diagrams import point_refinement, point_scenario
 from kinrefine.diagrams.scenario_files import ScenarioFileError, load_scenario
 from kinrefine.models.demonstrations import (
     read_demonstration_csv,
@@ -1077,7 +1077,7 @@ def test_the_hands_bound_is_the_operators_only():
 
     from kinrefine.diagrams.scenario_bounds import check_scenario_bounds
 
-    scenario = point_refinement.PointScenario(
+    scenario = point_scenario.PointScenario(
         variant="b", translational_stiffness=[1.0, 1.0, 1.0]
     )
     check_scenario_bounds(scenario, "point")

@@ -245,7 +245,12 @@ def test_a_default_session_never_meets_the_envelope(monkeypatch):
     update is refused, and the largest rest-position change stays well
     inside the envelope (the shipped point sessions reach 33-36 mm,
     docs/experiments/envelope_guard.md; half the envelope leaves room)."""
-    from kinrefine.diagrams.point_refinement import PointScenario, run_point_refinement
+    from kinrefine.diagrams.point_refinement import (
+        run_point_refinement,
+    )
+    from kinrefine.diagrams.point_scenario import (
+        PointScenario,
+    )
     from kinrefine.systems import rls_learner
 
     seen = {"updates": 0, "refused": 0, "max_sq": 0.0}

@@ -28,6 +28,7 @@ from kinrefine.diagrams import (
     panda_pih_scenario,
     panda_refinement,
     point_refinement,
+    point_scenario,
     ur10_assembly,
     ur10_scenario,
     ur10_station,
@@ -53,14 +54,14 @@ ROBOTS = {
     "ur10-assembly": (ur10_scenario.Ur10AssemblyScenario, ur10_scenario.PAPER_METHOD),
     "dual-lwr-poles": (dual_lwr.DualLwrPolesScenario, dual_lwr.PAPER_METHOD),
 }
-SCHEMAS = [point_refinement.PointScenario] + [s for s, _ in ROBOTS.values()]
+SCHEMAS = [point_scenario.PointScenario] + [s for s, _ in ROBOTS.values()]
 
 
 def _cases():
     """(name, paper scenario, its preset) for every scenario and variant."""
     for variant in "abc":
-        scenario = point_refinement.PointScenario(variant=variant, method="paper")
-        yield f"point-{variant}", scenario, point_refinement.paper_preset(scenario)
+        scenario = point_scenario.PointScenario(variant=variant, method="paper")
+        yield f"point-{variant}", scenario, point_scenario.paper_preset(scenario)
     for name, (schema, preset) in ROBOTS.items():
         yield name, schema(method="paper"), preset
 
@@ -93,7 +94,7 @@ def test_the_paper_preset_is_eq_25_with_the_kernel_vector(name, scenario, preset
 
 
 def test_the_paper_presets_are_the_papers_displacements_and_stiffnesses():
-    point = point_refinement.PAPER_METHOD
+    point = point_scenario.PAPER_METHOD
     assert [point[v]["displacement"] for v in "abc"] == [
         "d",
         "d_prime",
@@ -146,8 +147,8 @@ def test_a_shipped_point_file_switched_to_paper_runs_the_preset(stem, tmp_path):
     assert text.count("  method: kinrefine\n") == 1
     path.write_text(text.replace("  method: kinrefine\n", "  method: paper\n"))
     scenario = load_scenario(path)
-    run = with_method(scenario, point_refinement.paper_preset(scenario))
-    for key, value in point_refinement.paper_preset(scenario).items():
+    run = with_method(scenario, point_scenario.paper_preset(scenario))
+    for key, value in point_scenario.paper_preset(scenario).items():
         assert getattr(run, key) == value, key
 
 
@@ -204,7 +205,7 @@ def test_one_paper_pass_of_point_a_from_the_command_line(tmp_path):
     assert metrics["scenario"]["method"] == "paper"
     assert metrics["scenario"]["regressor"] == "kernel"
     assert metrics["scenario"]["displacement"] == "d"
-    assert metrics["paper_method"]["keys"] == point_refinement.PAPER_METHOD["a"]
+    assert metrics["paper_method"]["keys"] == point_scenario.PAPER_METHOD["a"]
     _check_first_pass(metrics, FIRST_PASS_AT_MOST["point-a"])
 
 
@@ -228,7 +229,7 @@ FIRST_PASS_AT_MOST = {
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", ["b", "c"])
 def test_one_paper_pass_of_point_b_and_c(variant):
-    scenario = point_refinement.PointScenario(variant=variant, method="paper")
+    scenario = point_scenario.PointScenario(variant=variant, method="paper")
     scenario = dataclasses.replace(
         scenario, passes=scenario.passes[:1], velocity_profile=[]
     )

@@ -166,7 +166,12 @@ def test_a_scenario_file_sets_the_perception(tmp_path):
 
 @pytest.fixture(scope="module")
 def perceiving_session():
-    from kinrefine.diagrams.point_refinement import PointScenario, run_point_refinement
+    from kinrefine.diagrams.point_refinement import (
+        run_point_refinement,
+    )
+    from kinrefine.diagrams.point_scenario import (
+        PointScenario,
+    )
 
     scenario = PointScenario(
         variant="a",
@@ -178,7 +183,9 @@ def perceiving_session():
 
 @pytest.mark.slow
 def test_a_shortened_session_converges_to_the_perceived_path(perceiving_session):
-    from kinrefine.diagrams.point_refinement import policy_error
+    from kinrefine.diagrams.point_refinement import (
+        policy_error,
+    )
 
     scenario, result = perceiving_session
     perceived = perceived_path(result.target, scenario.operator.perception)

@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 from kinrefine.analysis import pass_cli, pass_map
-from kinrefine.diagrams.point_refinement import PointScenario, target_path_for
+from kinrefine.diagrams.point_scenario import (
+    PointScenario,
+    target_path_for,
+)
 
 QUICK = {"nu": 4.0, "end_dwell": 0.25}
 

@@ -13,9 +13,11 @@ import pytest
 from exact_operator import with_exact_operator
 
 from kinrefine.diagrams.point_refinement import (
-    PointScenario,
     batch_baseline,
     run_point_refinement,
+)
+from kinrefine.diagrams.point_scenario import (
+    PointScenario,
 )
 from kinrefine.diagrams.session import policy_error
 

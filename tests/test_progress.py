@@ -10,7 +10,12 @@ from kinrefine.analysis.progress import (
     format_progress,
     progress_wanted,
 )
-from kinrefine.diagrams.point_refinement import PointScenario, expected_leg_durations
+from kinrefine.diagrams.point_refinement import (
+    expected_leg_durations,
+)
+from kinrefine.diagrams.point_scenario import (
+    PointScenario,
+)
 
 
 class Terminal(io.StringIO):

@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 from exact_operator import with_exact_operator
 
-from kinrefine.diagrams.point_refinement import PointScenario, run_point_refinement
+from kinrefine.diagrams.point_refinement import (
+    run_point_refinement,
+)
+from kinrefine.diagrams.point_scenario import (
+    PointScenario,
+)
 from kinrefine.systems import refinement_stack
 from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import RlsParams

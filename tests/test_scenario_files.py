@@ -16,7 +16,9 @@ from kinrefine.diagrams.panda_grinding_scenario import (
 from kinrefine.diagrams.panda_pih_scenario import (
     PandaPihScenario,
 )
-from kinrefine.diagrams.point_refinement import PointScenario
+from kinrefine.diagrams.point_scenario import (
+    PointScenario,
+)
 from kinrefine.diagrams.scenario_files import (
     ScenarioFileError,
     dump_scenario,

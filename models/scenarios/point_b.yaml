@@ -1,5 +1,5 @@
 # Refinement of the bundled peg-in-hole approach on a compliant tool without
-# a robot arm (kinrefine.diagrams.point_refinement.PointScenario; the field
+# a robot arm (kinrefine.diagrams.point_scenario.PointScenario; the field
 # documentation there gives the reasons for each value).  Copy, edit, run:
 #
 #   kinrefine simulate --scenario my_point.yaml --out out/my_point
