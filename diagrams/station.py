@@ -80,9 +80,11 @@ class Station:
         dmp: the policy the stack started from.
         K_l: the learner's gain (6,).
         scene_graph: the plant's SceneGraph.
-        controller: the robot's controller, None where the arm keeps its own
-            (the stiff UR10).
-        sensor: the wrist force/torque sensor, None where there is none.
+        controller: the robot's controller: the compliant Panda's impedance
+            controller; the stiff UR10's joint loop (InverseDynamicsController,
+            its differential IK and drive in the station's ``arm``).
+        sensor: the wrist force/torque sensor (output ``F_S``), None where
+            there is none.
         ports: named output ports of the station (``p_WT``,
             ``quaternion_WT``, ``V_WT``: E's measured pose and velocity).
     """

@@ -540,6 +540,8 @@ def make_ur10_station(
         K_l=np.asarray(K_l, float),
         ports=measured,
         scheduler=scheduler,
+        controller=arm.controller,
+        sensor=arm.ft_sensor,
     )
 
 

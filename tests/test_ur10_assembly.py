@@ -149,6 +149,13 @@ def test_the_sensor_compensates_the_part_below_the_compliant_wrist():
     t = log.sample_times()
     force = log.data()[3:, (t > 0.1) & (t <= 0.3)]
     assert np.abs(force).max() < 0.2
+    # The station's sensor (Station.sensor) is that wrist sensor: its own
+    # F_S reads the same compensated payload, within the same bound.
+    assert dut.sensor is dut.arm.ft_sensor
+    F_S = dut.sensor.GetOutputPort("F_S").Eval(
+        dut.sensor.GetMyContextFromRoot(run.root)
+    )
+    assert np.abs(F_S[3:]).max() < 0.2
     assert 0.15 < dut.compliant.mass < 0.25
     wrist = dut.loggers["wrist"].FindLog(run.root).data()
     assert np.abs(wrist[0:2]).max() < 0.5e-3  # the device hardly moves at rest
