@@ -54,7 +54,7 @@ from kinrefine.diagrams.metrics import ReproductionError, reproduction_error
 from kinrefine.models.demonstrations import Demonstration, peg_in_hole_approach
 from kinrefine.models.files import atomic_write_text
 from kinrefine.models.quaternions import rotation_angle_between
-from kinrefine.systems import refinement_stack
+from kinrefine.systems import station_backend
 from kinrefine.systems.cdmp import IDX, CartesianDmp
 from kinrefine.systems.cdmp_system import BidirectionalCdmp
 from kinrefine.systems.displacements import Displacement
@@ -277,7 +277,7 @@ def time_fused_learning_stack_step(
 
 def _default_backend() -> str:
     """The backend a RefinementStack built with backend=None uses here."""
-    return "python" if refinement_stack.stack_kernel is None else "numba"
+    return station_backend.default_backend()
 
 
 def time_learning_stack_step(dmp: CartesianDmp, num_steps: int, repeats: int):

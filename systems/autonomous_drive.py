@@ -48,8 +48,6 @@ from kinrefine.models.validation import finite, positive_finite
 from kinrefine.systems.phase_controller import PhaseControllerParams
 from kinrefine.systems.station_backend import kernels, resolve_backend
 
-station_kernels = kernels()
-
 
 def virtual_push(nu_cmd: float, t_p, params: PhaseControllerParams) -> np.ndarray:
     """The force f_W (3,) along t_p that eq (18) maps onto nu_cmd [N].
@@ -85,8 +83,9 @@ class AutonomousDrive(LeafSystem):
         time_step: period of the guard's check [s].
         nu_cmd: initial commanded scaling (a numeric parameter,
             :meth:`SetSpeed`).
-        backend: "numba" (:func:`station_kernels.drive_wrench`) or
-            "python" (the reference) for ``F_T``; None takes
+        backend: who runs ``F_T``'s arithmetic,
+            :func:`~kinrefine.systems.station_kernels.drive_wrench`: "numba"
+            (compiled) or "python" (its interpreted copy); None takes
             :func:`~kinrefine.systems.station_backend.default_backend`.
     """
 
@@ -101,6 +100,7 @@ class AutonomousDrive(LeafSystem):
     ):
         super().__init__()
         self._backend = resolve_backend(backend)
+        self._kernels = kernels(self._backend)
         if not isinstance(phase_params, PhaseControllerParams):
             raise ValueError(
                 "phase_params must be a PhaseControllerParams, got "
@@ -123,12 +123,8 @@ class AutonomousDrive(LeafSystem):
             update=self._update,
         )
         if self._backend == "numba":
-            station_kernels.warm_up()
-        self.DeclareVectorOutputPort(
-            "F_T",
-            6,
-            self._calc_F_T if self._backend == "python" else self._calc_F_T_compiled,
-        )
+            self._kernels.warm_up()
+        self.DeclareVectorOutputPort("F_T", 6, self._calc_F_T)
         self.DeclareVectorOutputPort(
             "tripped",
             1,
@@ -175,28 +171,11 @@ class AutonomousDrive(LeafSystem):
         return self.GetSpeed(context)
 
     def _calc_F_T(self, context, output):
-        wrench = np.array(self._wrench.Eval(context))
-        nu_cmd = self._speed(context)
-        if nu_cmd != 0.0:
-            push_W = virtual_push(nu_cmd, self._t_p.Eval(context), self._params)
-            w, x, y, z = self._q.Eval(context)
-            # R_WT from the quaternion; the push in T is R_WT^T f_W.
-            R_WT = np.array(
-                (
-                    (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-                    (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-                    (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-                )
-            )
-            wrench[3:] += R_WT.T @ push_W
-        output.SetFromVector(wrench)
-
-    def _calc_F_T_compiled(self, context, output):
         nu_cmd = self._speed(context)
         q_WT = t_p = _UNUSED
         if nu_cmd != 0.0:
             q_WT, t_p = self._q.Eval(context), self._t_p.Eval(context)
-        station_kernels.drive_wrench(
+        self._kernels.drive_wrench(
             self._wrench.Eval(context),
             nu_cmd,
             q_WT,

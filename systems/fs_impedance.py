@@ -46,13 +46,10 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
-from scipy.linalg.lapack import dposv, dsyev
 
 from kinrefine.models.validation import positive_finite
 from kinrefine.systems.free_body_impedance import ImpedanceGains
 from kinrefine.systems.station_backend import kernels, resolve_backend
-
-station_kernels = kernels()
 
 DEFAULT_NULL_SPACE_DAMPING = 10.0
 """K_n [1/s]: null-space velocity decays with a 0.1 s time constant."""
@@ -64,20 +61,6 @@ PANDA_GAINS = ImpedanceGains()
 # Below this |u| the relative rotation is treated as zero; the first-order
 # term 2 u is then exact to double precision (and differentiable).
 _SMALL_ANGLE = 1e-12
-
-# The float path calls Lambda^-1 singular (no task to control) when its
-# stiffness-weighted form F^T Lambda^-1 F has a condition number above 1e12
-# (or a non-positive eigenvalue): beyond it the task torques are round-off.
-# With the Panda gains it is 1.2e2 at home; at the stretched pose (q = 0)
-# the smallest eigenvalue is -1e-13, an exact zero plus round-off.
-_SINGULAR_CONDITION = 1e12
-
-# F = blockdiag(R_WF, R_WF) diag(sqrt(k')) in two gathers and a product:
-# entry (i, j) is R_WF[i % 3, j % 3] on the diagonal blocks, times the mask.
-_F_FROM_R = 3 * (np.arange(6)[:, None] % 3) + np.arange(6)[None, :] % 3
-_F_BLOCKS = np.kron(np.eye(2), np.ones((3, 3)))
-# K' (K_p' t, n, b, then K_q') in Drake's [w; v] order.
-_DRAKE_ORDER = np.array((3, 4, 5, 0, 1, 2))
 
 _INPUT_SIZES = (
     ("p_WD", 3),
@@ -257,60 +240,6 @@ def impedance_torque(
     return k.J.T @ task + null + k.Cv - k.tau_g
 
 
-def impedance_torque_float(
-    kinematics, p_WD, q_WD, V_WD, A_WD, R_WF, F_ext_W, stiffness, null_space_damping
-):
-    """:func:`impedance_torque` for floats, with one 6 x 6 eigensolve.
-
-    With Q = blockdiag(R_WF, R_WF) and Sigma = diag(sqrt(k')) in Drake's
-    [w; v] order, F = Q Sigma gives K = F F^T.  The eigendecomposition
-    F^T Lambda^-1 F = V diag(s) V^T and B = F V then give, exactly,
-
-        Lambda = B diag(1 / s) B^T,    D = 2 B diag(1 / sqrt(s)) B^T,
-
-    since Lambda^-1 = F^-T V diag(s) V^T F^-1, and
-    Lambda^-1 B diag(1 / sqrt(s)) B^T = F^-T V diag(sqrt(s)) V^T F^T has
-    positive eigenvalues and squares to Lambda^-1 K = F^-T V diag(s) V^T F^T:
-    it is the principal square root, so D = 2 Lambda (Lambda^-1 K)^(1/2).
-    Also K = B B^T (V is orthogonal), so the task wrench is B applied to
-    diagonally weighted B^T products, and the null-space term joins the
-    task term: J^T Lambda (A_WD - Jdot v + K_n V_WE) - K_n M v.
-
-    Same arguments, result and errors as :func:`impedance_torque` (to
-    round-off), for a positive stiffness; a zero stiffness takes
-    :func:`impedance_torque`.
-    """
-    k = kinematics
-    F = R_WF.take(_F_FROM_R) * (_F_BLOCKS * np.sqrt(stiffness.take(_DRAKE_ORDER)))
-    # ndarray.dot: a third of matmul's overhead on these small operands.
-    s, V, info = dsyev(F.T.dot(k.Lambda_inv).dot(F))
-    if info != 0 or not s[0] > s[-1] / _SINGULAR_CONDITION:
-        if not min(stiffness) > 0.0:
-            return impedance_torque(
-                k, p_WD, q_WD, V_WD, A_WD, R_WF, F_ext_W, stiffness, null_space_damping
-            )
-        raise np.linalg.LinAlgError("Lambda^-1 is singular")
-    B = F.dot(V)
-    e = np.concatenate(
-        (
-            rotation_vector_error(q_WD.tolist(), k.quaternion_WE.tolist()),
-            p_WD - k.p_WE,
-        )
-    )
-    acceleration = A_WD - k.Jdot_v + null_space_damping * k.V_WE
-    inv_s = 1.0 / s
-    # Lambda a + D edot + K e in B's coordinates (K = F F^T = B B^T).
-    modal = (
-        acceleration.dot(B) * inv_s
-        + (V_WD - k.V_WE).dot(B) * (2.0 * np.sqrt(inv_s))
-        + e.dot(B)
-    )
-    wrench = B.dot(modal)
-    if F_ext_W is not None:
-        wrench -= F_ext_W
-    return k.J.T.dot(wrench) - null_space_damping * k.M.dot(k.v) + (k.Cv - k.tau_g)
-
-
 @TemplateSystem.define("FsImpedanceController_", T_list=[float, AutoDiffXd])
 def FsImpedanceController_(T):
     # math.sqrt costs a tenth of np.sqrt on one float.
@@ -384,13 +313,14 @@ def FsImpedanceController_(T):
                     moved by the arm's joints.
                 gains: K' along t, n, b [N/m, N m/rad].
                 null_space_damping: K_n [1/s], > 0.
-                backend: what computes the float path: "numba" (the
-                    kernels of :mod:`kinrefine.systems.station_kernels`)
-                    or "python" (:func:`impedance_torque_float` and numpy,
-                    the reference); None takes
+                backend: who runs the float path's kernels
+                    (:func:`~kinrefine.systems.station_kernels.task_inertia`,
+                    :func:`~kinrefine.systems.station_kernels.impedance_law`):
+                    "numba" (compiled) or "python" (their interpreted copy);
+                    None takes
                     :func:`~kinrefine.systems.station_backend.default_backend`
-                    ("python" without numba).  AutoDiffXd always runs the
-                    reference :func:`impedance_torque`.
+                    ("python" without numba).  AutoDiffXd, and a zero
+                    stiffness, run :func:`impedance_torque`.
 
             Raises:
                 ValueError: naming the argument that is not as described.
@@ -398,7 +328,10 @@ def FsImpedanceController_(T):
             LeafSystem_[T].__init__(self, converter=converter)
             _check_arguments(plant, model_instance, frame_E, gains)
             self._backend = resolve_backend(backend)
-            self._compiled = T is float and self._backend == "numba"
+            # Floats run the station kernels, compiled or interpreted;
+            # AutoDiffXd the term-by-term law.
+            self._compiled = T is float
+            self._kernels = kernels(self._backend)
             self._null_space_damping = positive_finite(
                 "null_space_damping [1/s]", null_space_damping
             )
@@ -418,8 +351,8 @@ def FsImpedanceController_(T):
             self._wrt = JacobianWrtVariable.kV
             self._setup_indices()
             self._no_wrench = np.zeros(6)
-            if self._compiled:
-                station_kernels.warm_up()
+            if self._compiled and self._backend == "numba":
+                self._kernels.warm_up()
 
             nx = self._nq + self._nv
             self._state_port = self.DeclareVectorInputPort("estimated_state", nx)
@@ -453,7 +386,7 @@ def FsImpedanceController_(T):
                     self._kinematics.ticket(),
                 },
             )
-            self._law = impedance_torque_float if T is float else impedance_torque
+            self._law = impedance_torque
             nu = self._nv
             torques_only = {self._torques.ticket()}
             for name, size, calc in (
@@ -576,7 +509,7 @@ def FsImpedanceController_(T):
             """
             plant, plant_context = self._plant, self._plant_context
             if self._compiled:
-                finite = station_kernels.all_finite(x)
+                finite = self._kernels.all_finite(x)
             else:
                 values = _values(x)
                 finite = np.isfinite(values).all()
@@ -608,15 +541,9 @@ def FsImpedanceController_(T):
             if self._compiled:
                 Lambda_inv = np.empty((6, 6))
                 V_WE = np.empty(6)
-                station_kernels.task_inertia(M, J, v, Lambda_inv, V_WE)
-            elif T is float:
-                # M^-1 J^T by a Cholesky solve (M is symmetric positive
-                # definite): cheaper and more accurate than an inverse.
-                _, M_inv_JT, info = dposv(M, J.T)
                 # A broken model's M (not positive definite) gives no task
                 # inertia: NaN, which the law turns into the safe hold.
-                Lambda_inv = J.dot(M_inv_JT) if info == 0 else np.full((6, 6), np.nan)
-                V_WE = J.dot(v)
+                self._kernels.task_inertia(M, J, v, Lambda_inv, V_WE)
             else:
                 Lambda_inv = J @ inv(M) @ J.T
                 V_WE = J.dot(v)
@@ -696,7 +623,7 @@ def FsImpedanceController_(T):
             stiffness = context.get_numeric_parameter(self._stiffness).get_value()
             tau_unsaturated = np.empty(self._nv)
             tau = np.empty(self._nv)
-            count = station_kernels.impedance_law(
+            count = self._kernels.impedance_law(
                 k.tau_g,
                 k.M,
                 k.Cv,
@@ -721,7 +648,7 @@ def FsImpedanceController_(T):
                 tau_unsaturated,
                 tau,
             )
-            if count == station_kernels.LAW_REFERENCE:
+            if count == self._kernels.LAW_REFERENCE:
                 return None
             return tau_unsaturated, tau, count
 

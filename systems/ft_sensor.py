@@ -35,8 +35,6 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from kinrefine.models.validation import as_array, finite, positive_finite
 from kinrefine.systems.station_backend import kernels, resolve_backend
 
-station_kernels = kernels()
-
 
 @dataclass(frozen=True)
 class FtSensorOptions:
@@ -88,15 +86,7 @@ class FtSensorOptions:
 def tool_weight_wrench(mass, p_SCm, R_WS, gravity_W) -> np.ndarray:
     """[tau; f] (6,) the tool's weight applies at S, about So, in S."""
     f_S = mass * (R_WS.T @ np.asarray(gravity_W, dtype=float))
-    return np.array(_weight_floats(np.asarray(p_SCm, dtype=float).tolist(), f_S))
-
-
-def _weight_floats(p_SCm, f_S):
-    """(p_SCm x f_S, f_S) as 6 floats: np.cross's arithmetic, without numpy's
-    per-call overhead (tens of microseconds for one 3-vector)."""
-    px, py, pz = p_SCm
-    fx, fy, fz = f_S.tolist()
-    return (py * fz - pz * fy, pz * fx - px * fz, px * fy - py * fx, fx, fy, fz)
+    return np.concatenate((np.cross(np.asarray(p_SCm, dtype=float), f_S), f_S))
 
 
 class WristForceTorqueSensor(LeafSystem):
@@ -145,13 +135,14 @@ class WristForceTorqueSensor(LeafSystem):
             options: the sensor's imperfections and processing.
             tool_body_index, tool_mass, p_SCm, gravity_W: the tool load
                 compensated with ``options.gravity_compensation``.
-            backend: "numba" (:func:`station_kernels.sensor_update`) or
-                "python" (the reference update) for the sample's
-                arithmetic; None takes
-                :func:`~kinrefine.systems.station_backend.default_backend`.
+            backend: who runs the sample's arithmetic,
+                :func:`~kinrefine.systems.station_kernels.sensor_update`:
+                "numba" (compiled) or "python" (its interpreted copy); None
+                takes :func:`~kinrefine.systems.station_backend.default_backend`.
         """
         super().__init__()
         self._backend = resolve_backend(backend)
+        self._kernels = kernels(self._backend)
         self._joint = int(weld_joint_index)
         self._options = options
         self._alpha = options.smoothing()
@@ -180,19 +171,17 @@ class WristForceTorqueSensor(LeafSystem):
             )
         # State: low-pass y (6), held output (6), fault, sample count.
         self._state = self.DeclareDiscreteState(BasicVector(np.zeros(14)))
+        # R_WS (9), g_W (3), p_SCm (3), mass: the compensation's inputs.
+        self._weight_inputs = np.zeros(16)
+        self._weight_inputs[9:12] = self._g_W
+        self._weight_inputs[12:15] = self._p_SCm_floats
+        self._weight_inputs[15] = self._mass
+        self._bias = np.array(self._bias_floats)
+        self._no_noise = np.zeros(6)
         if self._backend == "numba":
-            # R_WS (9), g_W (3), p_SCm (3), mass: the compensation's inputs.
-            self._weight_inputs = np.zeros(16)
-            self._weight_inputs[9:12] = self._g_W
-            self._weight_inputs[12:15] = self._p_SCm_floats
-            self._weight_inputs[15] = self._mass
-            self._bias = np.array(self._bias_floats)
-            self._no_noise = np.zeros(6)
-            station_kernels.warm_up()
+            self._kernels.warm_up()
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=options.period,
-            offset_sec=options.period,
-            update=self._update if self._backend == "python" else self._update_compiled,
+            period_sec=options.period, offset_sec=options.period, update=self._update
         )
         self.DeclareVectorOutputPort(
             "F_S",
@@ -233,7 +222,7 @@ class WristForceTorqueSensor(LeafSystem):
             **kwargs,
         )
 
-    def _update_compiled(self, context, discrete_state):
+    def _update(self, context, discrete_state):
         # Drake hands the update a copy of the current state: the kernel
         # works on it in place.
         x = discrete_state.get_mutable_vector(self._state).get_mutable_value()
@@ -243,7 +232,7 @@ class WristForceTorqueSensor(LeafSystem):
         if compensate:
             R_WS = self._poses.Eval(context)[self._body].rotation().matrix()
             self._weight_inputs[0:9] = R_WS.ravel()
-        station_kernels.sensor_update(
+        self._kernels.sensor_update(
             x,
             reaction,
             self._bias,
@@ -272,41 +261,3 @@ class WristForceTorqueSensor(LeafSystem):
             "uinteger": 0,
         }
         return self._noise_std * self._noise.standard_normal(6)
-
-    def _update(self, context, discrete_state):
-        # On plain floats: at 1 kHz numpy's per-call overhead on 6-vectors
-        # is most of the cost.  The arithmetic is the numpy one's, element
-        # by element, so the readings are the same to the last bit.
-        vector = discrete_state.get_mutable_vector(self._state)
-        x = vector.get_mutable_value()
-        count = x[13]
-        reaction = self._reaction.Eval(context)[self._joint]
-        # -[tau; f] of the reaction: the load on the sensor, plus the bias.
-        sample = [
-            -c + b for c, b in zip(reaction.get_coeffs().tolist(), self._bias_floats)
-        ]
-        if self._has_noise:
-            noise = self._sample_noise(count).tolist()
-            sample = [s + n for s, n in zip(sample, noise)]
-        weight = _NO_WEIGHT
-        if self._poses is not None:
-            R_WS = self._poses.Eval(context)[self._body].rotation().matrix()
-            # R_WS^T g through numpy, whose summation order this keeps.
-            weight = _weight_floats(
-                self._p_SCm_floats, self._mass * (R_WS.T @ self._g_W)
-            )
-        if not all(map(math.isfinite, (*sample, *weight))):
-            x[12] = 1.0
-            x[13] = count + 1.0
-            return
-        if count == 0:
-            y = sample
-        else:
-            alpha = self._alpha
-            y = [old + alpha * (new - old) for old, new in zip(x[:6].tolist(), sample)]
-        vector.SetFromVector(
-            (*y, *(value - w for value, w in zip(y, weight)), 0.0, count + 1.0)
-        )
-
-
-_NO_WEIGHT = (0.0,) * 6

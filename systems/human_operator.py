@@ -62,8 +62,6 @@ from kinrefine.systems.cdmp import CdmpRollout, unit_quaternions
 from kinrefine.systems.operator_perception import OperatorPerception, perceived_path
 from kinrefine.systems.station_backend import kernels, resolve_backend
 
-station_kernels = kernels()
-
 PROGRESS_END_TOLERANCE = 1e-6
 """Largest gap accepted between a path's first (last) progress and 0 (1)."""
 
@@ -742,6 +740,7 @@ class HumanOperator(LeafSystem):
         """
         super().__init__()
         self._backend = resolve_backend(backend)
+        self._kernels = kernels(self._backend)
         if not isinstance(target, TargetPath):
             raise ValueError(
                 f"target must be a TargetPath, got {type(target).__name__}"
@@ -801,8 +800,6 @@ class HumanOperator(LeafSystem):
         )
         self._noise_on = params.force_noise_std > 0.0 or params.torque_noise_std > 0.0
         self._noise_seed = int(params.noise_seed)
-        self._noise_block_index = -1
-        self._noise_block = []
         self._noise_array_index = -1
         self._noise_array = None
         self._profiles = tuple(
@@ -814,8 +811,7 @@ class HumanOperator(LeafSystem):
             else None
             for leg in self._plan
         )
-        if self._backend == "numba":
-            self._prepare_kernels()
+        self._prepare_kernels()
 
         idx = OPERATOR_IDX
         x0 = np.zeros(idx.ring_start + self._delay_ticks)
@@ -833,7 +829,7 @@ class HumanOperator(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=time_step,
             offset_sec=0.0,
-            update=self._update if self._backend == "python" else self._update_compiled,
+            update=self._update,
         )
         state_only = {self.xd_ticket()}
         wrench_prerequisites = {
@@ -847,16 +843,8 @@ class HumanOperator(LeafSystem):
         self._wrench_cache = self.DeclareCacheEntry(
             description="hand wrench [M_W; F_W; M_T; F_T]",
             value_producer=ValueProducer(
-                allocate=(
-                    (lambda: AbstractValue.Make(np.zeros(12)))
-                    if self._backend == "numba"
-                    else (lambda: AbstractValue.Make([0.0] * 12))
-                ),
-                calc=(
-                    self._calc_wrenches_compiled
-                    if self._backend == "numba"
-                    else self._calc_wrenches
-                ),
+                allocate=lambda: AbstractValue.Make(np.zeros(12)),
+                calc=self._calc_wrenches,
             ),
             prerequisites_of_calc=wrench_prerequisites,
         )
@@ -1005,93 +993,10 @@ class HumanOperator(LeafSystem):
         sigma = context.get_discrete_state_vector().GetAtIndex(OPERATOR_IDX.sigma)
         output.SetFromVector(self._target._evaluate(sigma)[0:3])
 
-    def _calc_wrenches(self, context, abstract_value):
-        wrenches = abstract_value.get_mutable_value()
-        x = context.get_discrete_state_vector().value()[0 : OPERATOR_IDX.ring_start]
-        x = x.tolist()
-        tool = (
-            self._p_port.Eval(context).tolist()
-            + self._q_port.Eval(context).tolist()
-            + self._V_port.Eval(context).tolist()
-        )
-        qw, qx, qy, qz = tool[3:7]
-        norm_q = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        if (
-            x[OPERATOR_IDX.leg] < 0.0
-            or not all(map(math.isfinite, tool))
-            or not norm_q > _SMALL_ANGLE
-        ):
-            wrenches[:] = [0.0] * 12
-            return
-        qw, qx, qy, qz = qw / norm_q, qx / norm_q, qy / norm_q, qz / norm_q
-        tool[3:7] = (qw, qx, qy, qz)
-        # The hand pulls the tool toward the intended pose where the operator
-        # sees the robot (its observed progress), in the plane normal to the
-        # path, and pushes it along the path by its lead.  Anchoring the pull
-        # at the hand's own, leading progress would bias every correction
-        # by the target's slope times the lead, one way forward and the
-        # other way back.
-        rate = x[OPERATOR_IDX.rate]
-        if self._anticipate:
-            anchor = x[OPERATOR_IDX.last_input]
-        else:
-            anchor = x[OPERATOR_IDX.observed]
-        hand = self._target._evaluate(anchor)
-        hand = (*hand[0:7], *(rate * v for v in hand[7:13]))
-        wrench = _spring_damper(hand, tool, self._gains)
-        tx, ty, tz = self._tangent(context, anchor)
-        along = wrench[3] * tx + wrench[4] * ty + wrench[5] * tz
-        push = self._push_gain * (x[OPERATOR_IDX.sigma] - anchor) - along
-        if x[OPERATOR_IDX.dwelled] > 0.0:
-            push += self._params.dwell_push * x[OPERATOR_IDX.direction]
-        wrench[3] += push * tx
-        wrench[4] += push * ty
-        wrench[5] += push * tz
-        wrench = [w + n for w, n in zip(wrench, x[OPERATOR_IDX.noise])]
-        if self._correction is not None:
-            # The visual correction acts in the normal plane only: along the
-            # path the push alone sets the speed.
-            c = x[OPERATOR_IDX.correction]
-            along_c = c[3] * tx + c[4] * ty + c[5] * tz
-            c[3] -= along_c * tx
-            c[4] -= along_c * ty
-            c[5] -= along_c * tz
-            wrench = [w + ci for w, ci in zip(wrench, c)]
-        # Express in T: R_WT^T times each 3-vector, R_WT from q_WT.
-        xx, yy, zz = qx * qx, qy * qy, qz * qz
-        xy, xz, yz = qx * qy, qx * qz, qy * qz
-        wx, wy, wz = qw * qx, qw * qy, qw * qz
-        r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-        r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-        r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
-        rotated = []
-        for a, b, c in (wrench[0:3], wrench[3:6]):
-            rotated += (
-                r00 * a + r10 * b + r20 * c,
-                r01 * a + r11 * b + r21 * c,
-                r02 * a + r12 * b + r22 * c,
-            )
-        wrenches[:] = wrench + rotated
-
-    def _tangent(self, context, sigma):
-        """The push direction: the felt t_p if given and usable, else the
-        target's chord at ``sigma``."""
-        if self._t_p_port is not None:
-            tx, ty, tz = self._t_p_port.Eval(context).tolist()
-            norm = math.sqrt(tx * tx + ty * ty + tz * tz)
-            if math.isfinite(norm) and abs(norm - 1.0) < FELT_TANGENT_TOLERANCE:
-                return tx / norm, ty / norm, tz / norm
-        return self._push_direction(sigma)
-
-    def _push_direction(self, sigma):
-        progress, directions = self._push_directions
-        k = min(max(bisect.bisect_right(progress, sigma) - 1, 0), len(progress) - 2)
-        return directions[k]
-
-    # -------------------------------------------------- compiled backend
+    # --------------------------------------------------------- kernels
     def _prepare_kernels(self):
         """The arrays the kernels of :mod:`station_kernels` read."""
-        sk = station_kernels
+        sk = self._kernels
         target = self._target
         params = self._params
         knots = np.array(target._knots)
@@ -1151,10 +1056,12 @@ class HumanOperator(LeafSystem):
         self._no_vector = np.zeros(3)
         self._no_quaternion = np.array((1.0, 0.0, 0.0, 0.0))
         self._no_noise = np.zeros(6)
-        sk.warm_up()
+        if self._backend == "numba":
+            sk.warm_up()
 
-    def _calc_wrenches_compiled(self, context, abstract_value):
-        """_calc_wrenches by :func:`station_kernels.operator_wrenches`."""
+    def _calc_wrenches(self, context, abstract_value):
+        """The hand's wrench [M_W; F_W; M_T; F_T]
+        (:func:`~kinrefine.systems.station_kernels.operator_wrenches`)."""
         x = context.get_discrete_state_vector().value()
         wrenches = abstract_value.get_mutable_value()
         if x[OPERATOR_IDX.leg] < 0.0:
@@ -1162,7 +1069,7 @@ class HumanOperator(LeafSystem):
             wrenches[:] = 0.0
             return
         t_p_port = self._t_p_port
-        station_kernels.operator_wrenches(
+        self._kernels.operator_wrenches(
             x,
             self._p_port.Eval(context),
             self._q_port.Eval(context),
@@ -1174,8 +1081,9 @@ class HumanOperator(LeafSystem):
             wrenches,
         )
 
-    def _update_compiled(self, context, discrete_state):
-        """_update by :func:`station_kernels.operator_update`."""
+    def _update(self, context, discrete_state):
+        """One tick of the hand
+        (:func:`~kinrefine.systems.station_kernels.operator_update`)."""
         # Drake hands the update a copy of the current state: the kernel
         # works on it in place.
         x = discrete_state.get_mutable_vector().get_mutable_value()
@@ -1190,7 +1098,7 @@ class HumanOperator(LeafSystem):
             t_p = self._no_vector if t_p_port is None else t_p_port.Eval(context)
         else:
             p_WT, q_WT, t_p = self._no_vector, self._no_quaternion, self._no_vector
-        station_kernels.operator_update(
+        self._kernels.operator_update(
             x,
             float(self._progress_port.Eval(context)[0]),
             white,
@@ -1205,140 +1113,14 @@ class HumanOperator(LeafSystem):
         )
 
     def _white_noise_row(self, tick: int) -> np.ndarray:
-        """:meth:`_white_noise` as a row of a float array (same numbers)."""
+        """Six standard normal variates for ``tick``, a function of the seed
+        (a row of a block of NOISE_BLOCK_SIZE ticks)."""
         block, row = divmod(tick, NOISE_BLOCK_SIZE)
         if block != self._noise_array_index:
             generator = np.random.default_rng((self._noise_seed, block))
             self._noise_array = generator.standard_normal((NOISE_BLOCK_SIZE, 6))
             self._noise_array_index = block
         return self._noise_array[row]
-
-    # ---------------------------------------------------------- update
-    def _white_noise(self, tick: int) -> list:
-        """Six standard normal variates for ``tick``, a function of the seed."""
-        block, row = divmod(tick, NOISE_BLOCK_SIZE)
-        if block != self._noise_block_index:
-            generator = np.random.default_rng((self._noise_seed, block))
-            self._noise_block = generator.standard_normal(
-                (NOISE_BLOCK_SIZE, 6)
-            ).tolist()
-            self._noise_block_index = block
-        return self._noise_block[row]
-
-    def _update(self, context, discrete_state):
-        idx = OPERATOR_IDX
-        x = context.get_discrete_state_vector().value().tolist()
-        robot = float(self._progress_port.Eval(context)[0])
-        if not math.isfinite(robot):
-            robot = x[idx.last_input]
-        x[idx.last_input] = robot
-        ticks = self._delay_ticks
-        if ticks > 0:
-            head = int(x[idx.head])
-            observed = x[idx.ring_start + head]
-            x[idx.ring_start + head] = robot
-            x[idx.head] = (head + 1) % ticks
-        else:
-            observed = robot
-        x[idx.observed] = observed
-
-        tick = int(x[idx.tick])
-        if self._noise_on:
-            decay = self._noise_decay
-            white = self._white_noise(tick)
-            start = idx.noise.start
-            for i in range(6):
-                x[start + i] = decay * x[start + i] + self._noise_drive[i] * white[i]
-        x[idx.tick] = tick + 1
-        if self._correction is not None:
-            self._integrate_correction(context, x)
-
-        x[idx.rate] = 0.0
-        leg = int(x[idx.leg])
-        if leg >= 0 and x[idx.pause] == 0.0:
-            to = self._plan[leg].to
-            arrived = x[idx.sigma] == to
-            reached = abs(observed - to) <= self._params.tolerance or (
-                arrived and x[idx.waited] >= self._params.patience
-            )
-            if reached and x[idx.dwelled] < self._plan[leg].dwell:
-                # Keep pressing at the end (Leg.dwell) before turning.
-                x[idx.dwelled] += self._time_step
-                reached = False
-            if reached:
-                x[idx.dwelled] = 0.0
-                leg = leg + 1 if leg + 1 < len(self._plan) else -1
-                x[idx.leg] = leg
-                x[idx.waited] = 0.0
-                if leg >= 0:
-                    x[idx.pause] = self._pause_ticks
-                    if self._pause_ticks == 0:
-                        x[idx.direction] = _direction(x[idx.sigma], self._plan[leg].to)
-        if leg >= 0:
-            if x[idx.pause] > 0.0:
-                x[idx.pause] -= 1.0
-                if x[idx.pause] == 0.0:
-                    x[idx.direction] = _direction(x[idx.sigma], self._plan[leg].to)
-            else:
-                self._advance_hand(x, leg, observed)
-        discrete_state.set_value(x)
-
-    def _integrate_correction(self, context, x):
-        """One step of c' = K e / T_c - c / T_leak (OperatorParams)."""
-        idx = OPERATOR_IDX
-        start = idx.correction.start
-        if x[idx.leg] < 0.0:
-            x[start : start + 6] = [0.0] * 6
-            return
-        p = self._p_port.Eval(context).tolist()
-        q = self._q_port.Eval(context).tolist()
-        norm_q = math.sqrt(sum(v * v for v in q))
-        if not (all(map(math.isfinite, p + q)) and norm_q > _SMALL_ANGLE):
-            return
-        q = [v / norm_q for v in q]
-        anchor = x[idx.last_input] if self._anticipate else x[idx.observed]
-        hand = self._target._evaluate(anchor)
-        tx, ty, tz = self._tangent(context, anchor)
-        ex, ey, ez = hand[0] - p[0], hand[1] - p[1], hand[2] - p[2]
-        along = ex * tx + ey * ty + ez * tz
-        error_p = (ex - along * tx, ey - along * ty, ez - along * tz)
-        error_r = [2.0 * v for v in quat_log_relative(hand[3:7], q)]
-        rate_p, rate_r, leak, max_force, max_torque = self._correction
-        dt = self._time_step
-        c = x[start : start + 6]
-        torque = [ci * (1.0 - leak) + dt * rate_r * e for ci, e in zip(c[0:3], error_r)]
-        force = [ci * (1.0 - leak) + dt * rate_p * e for ci, e in zip(c[3:6], error_p)]
-        x[start : start + 6] = _bounded(torque, max_torque) + _bounded(force, max_force)
-
-    def _advance_hand(self, x, leg_index, observed):
-        """Move sigma_H one step toward the leg's ``to`` (see the docstring)."""
-        idx = OPERATOR_IDX
-        dt = self._time_step
-        leg = self._plan[leg_index]
-        sigma = x[idx.sigma]
-        profile = self._profiles[leg_index]
-        speed = leg.speed if profile is None else _piecewise_linear(*profile, sigma)
-        step = speed * dt
-        lead = self._params.max_lead
-        direction = x[idx.direction]
-        if direction > 0.0:
-            new = max(min(sigma + step, leg.to, observed + lead), sigma - step)
-        elif direction < 0.0:
-            new = min(max(sigma - step, leg.to, observed - lead), sigma + step)
-        else:
-            new = sigma
-        x[idx.waited] = x[idx.waited] + dt if new == leg.to else 0.0
-        x[idx.rate] = (new - sigma) / dt
-        x[idx.sigma] = new
-
-
-def _bounded(v, bound):
-    """v scaled down to norm ``bound`` if longer (a list of 3 floats)."""
-    norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    if norm > bound:
-        scale = bound / norm
-        return [scale * a for a in v]
-    return v
 
 
 FELT_TANGENT_TOLERANCE = 1e-2

@@ -50,6 +50,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from kinrefine.systems import stack_kernel, station_backend
 from kinrefine.systems.cdmp import IDX, STATE_SIZE, CartesianDmp, StepWeights
 from kinrefine.systems.cdmp_system import DEFAULT_TIME_STEP
 from kinrefine.systems.displacements import (
@@ -81,13 +82,8 @@ from kinrefine.systems.rls_learner import LearnerGain, RlsCore, RlsParams
 PHASE_K1 = PHASE_PARAMETER_NAMES.index("k1")
 PHASE_K2 = PHASE_PARAMETER_NAMES.index("k2")
 
-try:
-    from kinrefine.systems import stack_kernel
-except ImportError:  # numba is not installed: the Python backend only.
-    stack_kernel = None
-
-BACKENDS = ("numba", "python")
-"""The ``backend`` names of :class:`RefinementStack`."""
+BACKENDS = station_backend.BACKENDS
+"""The ``backend`` names of :class:`RefinementStack` (the station systems')."""
 
 EXTERNAL_INPUTS = ("F_T", "p_WT", "quaternion_WT")
 """The stack's possible inputs, the measured tool; each is declared only if
@@ -161,8 +157,10 @@ class RefinementStack(LearnerGain, LeafSystem):
         min_speed, min_normal_acceleration, min_angular_speed, initial_frame:
             those of :class:`~kinrefine.systems.frenet_serret.FrenetSerretFrame`.
         backend: "numba" (compiled, :mod:`kinrefine.systems.stack_kernel`) or
-            "python" (the reference functions); None picks "numba" if numba
-            imports, else "python".  The first numba stack of a process
+            "python" (the reference functions); None takes
+            :func:`~kinrefine.systems.station_backend.default_backend`, the
+            one switch of the station systems too ("numba" if numba
+            imports, else "python").  The first numba stack of a process
             loads the compiled kernels from numba's cache, or compiles them
             when there is none (see :func:`stack_kernel.warm_up`).
     """
@@ -184,14 +182,7 @@ class RefinementStack(LearnerGain, LeafSystem):
         gain_input: bool = False,
     ):
         super().__init__()
-        if backend is None:
-            backend = "python" if stack_kernel is None else "numba"
-        if backend not in BACKENDS:
-            raise ValueError(
-                f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}"
-            )
-        if backend == "numba" and stack_kernel is None:
-            raise ValueError("backend 'numba' needs numba: pip install numba")
+        backend = station_backend.resolve_backend(backend)
         if not isinstance(dmp, CartesianDmp):
             raise ValueError(f"dmp must be a CartesianDmp, got {type(dmp).__name__}")
         if phase_mode not in MODES:

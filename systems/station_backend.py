@@ -4,15 +4,26 @@ The :class:`~kinrefine.systems.fs_impedance.FsImpedanceController`, the
 :class:`~kinrefine.systems.human_operator.HumanOperator`, the
 :class:`~kinrefine.systems.ft_sensor.WristForceTorqueSensor` and the
 :class:`~kinrefine.systems.autonomous_drive.AutonomousDrive` take a
-``backend``: ``"numba"`` runs the compiled kernels of
-:mod:`kinrefine.systems.station_kernels`, ``"python"`` the reference code
-in the systems' own modules.  None takes :func:`default_backend`: "numba"
-when numba imports, else "python" (or what :func:`station_backend` set).
+``backend``, and so does the fused
+:class:`~kinrefine.systems.refinement_stack.RefinementStack`: this module is
+the one switch.  ``"numba"`` runs the compiled kernels of
+:mod:`kinrefine.systems.station_kernels`, ``"python"`` the same kernels
+interpreted by CPython (:func:`~kinrefine.systems.jit.interpreted`: the
+module's source run again with the JIT decorator as the identity), the
+reference the compiled code is checked against.  None takes
+:func:`default_backend`: "numba" when numba imports, else "python" (or
+what :func:`station_backend` set).  Usage::
+
+    sensor = WristForceTorqueSensor(weld_joint_index=..., backend="python")
+    with station_backend("python"):
+        station = make_panda_station(dmp, scenario)  # every system interpreted
 """
 
 from __future__ import annotations
 
 import contextlib
+
+from kinrefine.systems import jit
 
 BACKENDS = ("numba", "python")
 """The ``backend`` names of the station systems."""
@@ -20,22 +31,28 @@ BACKENDS = ("numba", "python")
 _override: list = []
 
 
-def kernels():
-    """:mod:`kinrefine.systems.station_kernels`, or None without numba."""
-    # Lazy on purpose: importing the kernels loads numba and compiles them
-    # (or reads its cache), seconds that a Python-backend run never needs.
-    try:
-        from kinrefine.systems import station_kernels
-    except ImportError:  # numba is not installed: the Python backend only.
-        return None
-    return station_kernels
+def numba_available() -> bool:
+    """Whether numba imports here (the "numba" backend can run)."""
+    return jit.njit is not None
+
+
+def kernels(backend: str | None = None):
+    """:mod:`kinrefine.systems.station_kernels` as ``backend`` runs it: the
+    module itself ("numba": compiled) or its interpreted copy ("python")."""
+    # Lazy on purpose: importing the kernels compiles them (or reads numba's
+    # cache), seconds that a run which builds no station system never needs.
+    from kinrefine.systems import station_kernels
+
+    if resolve_backend(backend) == "numba":
+        return station_kernels
+    return jit.interpreted(station_kernels)
 
 
 def default_backend() -> str:
     """The backend a station system takes when given none."""
     if _override:
         return _override[-1]
-    return "python" if kernels() is None else "numba"
+    return "numba" if numba_available() else "python"
 
 
 def resolve_backend(backend: str | None) -> str:
@@ -50,7 +67,7 @@ def resolve_backend(backend: str | None) -> str:
         raise ValueError(
             f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}"
         )
-    if backend == "numba" and kernels() is None:
+    if backend == "numba" and not numba_available():
         raise ValueError("backend 'numba' needs numba: pip install numba")
     return backend
 
@@ -73,6 +90,7 @@ __all__ = [
     "BACKENDS",
     "default_backend",
     "kernels",
+    "numba_available",
     "resolve_backend",
     "station_backend",
 ]

@@ -1,38 +1,25 @@
-"""The per-tick arithmetic of the robot station's systems, compiled with numba.
+"""The per-tick arithmetic of the robot station's systems, written once.
 
-A robot station (``panda-pih``, ``panda-grinding``) runs, at every 1 kHz
-tick, the :class:`~kinrefine.systems.fs_impedance.FsImpedanceController`,
-the :class:`~kinrefine.systems.human_operator.HumanOperator`, the
-:class:`~kinrefine.systems.ft_sensor.WristForceTorqueSensor`, the
-:class:`~kinrefine.systems.autonomous_drive.AutonomousDrive` and the
-:class:`~kinrefine.systems.point_wrench_applier.PointWrenchApplier` beside
-the compiled learning stack.  In Python their float arithmetic on 3- to
-7-vectors was ~300 us of interpreter and numpy-call overhead per tick.  This
-module holds that arithmetic as ``@njit(cache=True)`` functions on floats
-and flat arrays, in the operation order of the Python code they mirror
-(named in each docstring).  The Python code stays the reference: each
-system's ``backend="python"`` runs it, ``"numba"`` (the default when numba
-imports, :mod:`kinrefine.systems.station_backend`) runs these kernels, and
-the tests compare the two.  The plant calls, the noise generators and every
-AutoDiffXd path stay in Python.
+A robot station (``panda-pih``, ``panda-grinding``, ``ur10-assembly``) runs,
+at every 1 kHz tick, the
+:class:`~kinrefine.systems.fs_impedance.FsImpedanceController` (its float
+path), the :class:`~kinrefine.systems.human_operator.HumanOperator`, the
+:class:`~kinrefine.systems.ft_sensor.WristForceTorqueSensor` and the
+:class:`~kinrefine.systems.autonomous_drive.AutonomousDrive` beside the
+compiled learning stack.  Their arithmetic is here, once, as
+``@njit_cached`` functions on floats and flat arrays in numba's subset:
+``backend="numba"`` runs them compiled, ``backend="python"`` runs the same
+source interpreted (:func:`~kinrefine.systems.jit.interpreted`, the
+module executed again with the decorator as the identity): the reference
+the tests compare the compiled code with.  One switch picks the backend
+(:mod:`kinrefine.systems.station_backend`).  The plant calls, the noise
+generators and every AutoDiffXd path stay in the systems' modules.
 
-What is *not* bit-identical, and why (the tests' tolerances follow from it):
-
-* **Linear algebra of the impedance law.**  The Python float law solves
-  M X = J^T with LAPACK's dposv, forms J X, F^T Lambda^-1 F and the modal
-  products with OpenBLAS, and takes the eigenvalues with LAPACK's dsyev;
-  :func:`task_inertia` and :func:`impedance_law` use a plain Cholesky,
-  sequential sums and numba's ``eigh`` (LAPACK dsyevd).  They differ in
-  the last bits (relative 1e-15 to 1e-13 of the torques, amplified by the
-  condition of Lambda).
-* **Small matrix-vector products through numpy** (R^T f in the drive and
-  the sensor's gravity compensation, the quaternion norm of the
-  controller): OpenBLAS may order or fuse those sums differently.
-* Everything else (the operator's target lookup, spring-damper, push,
-  noise filter, correction, plan and delay ring; the sensor's bias,
-  low-pass and fault logic; the drive's push and guard) is plain float
-  arithmetic in the Python order, compiled without ``fastmath`` (no
-  reassociation, no FMA contraction): bit-identical.
+Compiled and interpreted runs agree to the last bit but for numba's
+``eigh`` (LAPACK dsyevd, in :func:`impedance_law`) against numpy's, and
+transcendental functions where LLVM's and the C library's differ: the
+tests' tolerances say where.  Compiled without ``fastmath`` (no
+reassociation, no FMA contraction).
 """
 
 from __future__ import annotations
@@ -162,8 +149,24 @@ def impedance_law(
 ):
     """One tick of FsImpedanceController._torques_from_inputs on floats.
 
-    The input checks, the quaternion normalisation, impedance_torque_float
-    (eigen-coordinates form of eq 29), the fault hold and the saturation.
+    The input checks, the quaternion normalisation, eq (29) with eqs
+    (30)-(32) in eigen-coordinates, the fault hold and the saturation.
+
+    With Q = blockdiag(R_WF, R_WF) and Sigma = diag(sqrt(k')) in Drake's
+    [w; v] order, F = Q Sigma gives K = F F^T.  The eigendecomposition
+    F^T Lambda^-1 F = V diag(s) V^T and B = F V then give, exactly,
+
+        Lambda = B diag(1 / s) B^T,    D = 2 B diag(1 / sqrt(s)) B^T,
+
+    since Lambda^-1 = F^-T V diag(s) V^T F^-1, and
+    Lambda^-1 B diag(1 / sqrt(s)) B^T = F^-T V diag(sqrt(s)) V^T F^T has
+    positive eigenvalues and squares to Lambda^-1 K: it is the principal
+    square root, so D = 2 Lambda (Lambda^-1 K)^(1/2).  Also K = B B^T, so
+    the task wrench is B applied to diagonally weighted B^T products, and
+    the null-space term joins the task term:
+    J^T Lambda (A_WD - Jdot v + K_n V_WE) - K_n M v.  The same torques as
+    :func:`~kinrefine.systems.fs_impedance.impedance_torque` (term by
+    term, any scalar) to round-off, for a positive stiffness.
     R_WF is the (9,) input (columns stacked).  Fills ``tau_unsaturated``
     and ``tau`` (velocity order) and returns the number clipped, or
     :data:`LAW_REFERENCE` (nothing filled) for a stiffness with a zero
@@ -212,6 +215,12 @@ def impedance_law(
     if not singular:
         # eigh reads the lower triangle.
         s_values, V = np.linalg.eigh(S)
+        # Lambda^-1 is singular (no task to control) when its
+        # stiffness-weighted form has a condition number above 1e12 (or a
+        # non-positive eigenvalue): beyond it the task torques are
+        # round-off.  With the Panda gains it is 1.2e2 at home; at the
+        # stretched pose (q = 0) the smallest eigenvalue is -1e-13, an exact
+        # zero plus round-off.
         singular = not s_values[0] > s_values[5] / 1e12
     if singular:
         for i in range(6):

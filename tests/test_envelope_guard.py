@@ -25,12 +25,13 @@ from kinrefine.systems.rls_learner import (
     envelope_distance_sq,
     leaves_envelope,
 )
+from kinrefine.systems.station_backend import numba_available
 
 DT = 1e-3
 ABSURD_GAIN = (1e6,) * 6
-BACKENDS = ["python", "numba"] if refinement_stack.stack_kernel else ["python"]
+BACKENDS = ["python", "numba"] if numba_available() else ["python"]
 # The compiled twin of the guard, where numba is installed.
-TWINS = [f for f in (refinement_stack.stack_kernel,) if f is not None]
+TWINS = [refinement_stack.stack_kernel] if numba_available() else []
 
 
 def _distance_to_path(dmp, p):
@@ -130,7 +131,7 @@ def test_an_absurd_gain_trips_the_stacks_guard(dmp, backend):
     assert _distance_to_path(dmp, unguarded["p_WD"]).max() > DEFAULT_ENVELOPE_M
 
 
-@pytest.mark.skipif(refinement_stack.stack_kernel is None, reason="needs numba")
+@pytest.mark.skipif(not numba_available(), reason="needs numba")
 def test_both_backends_trip_at_the_same_ticks(dmp):
     python = _stack_session(dmp, "python")
     numba = _stack_session(dmp, "numba")

@@ -23,6 +23,7 @@ from pydrake.systems.primitives import (
 )
 
 from kinrefine.models.panda import add_panda
+from kinrefine.systems import station_kernels as sk
 from kinrefine.systems.free_body_impedance import ImpedanceGains
 from kinrefine.systems.fs_impedance import (
     DEFAULT_NULL_SPACE_DAMPING,
@@ -30,7 +31,6 @@ from kinrefine.systems.fs_impedance import (
     FsImpedanceController_,
     fs_stiffness_matrix,
     impedance_torque,
-    impedance_torque_float,
     principal_sqrt,
     rotation_vector_error,
     task_inertia_and_critical_damping,
@@ -555,6 +555,20 @@ def test_float_fast_path_matches_autodiff_reference():
             np.testing.assert_allclose(value, value_ad, rtol=0.0, atol=1e-12)
 
 
+def _kernel_law(dut, kinematics, p_WD, q_WD, V_WD, A_WD, R_WF, F_ext_W, K, K_n):
+    """The float path's law (station_kernels.impedance_law, compiled) on
+    impedance_torque's arguments: its code and unsaturated torques."""
+    k = kinematics
+    tau_unsaturated, tau = np.empty(k.v.size), np.empty(k.v.size)
+    code = sk.impedance_law(
+        k.tau_g, k.M, k.Cv, k.v, k.J, k.Jdot_v, k.p_WE, k.quaternion_WE, k.V_WE,
+        k.Lambda_inv, p_WD, q_WD, V_WD, A_WD, R_WF.ravel(order="F"),
+        np.zeros(6) if F_ext_W is None else F_ext_W, F_ext_W is not None,
+        K, K_n, -dut._limits_v, dut._limits_v, tau_unsaturated, tau,
+    )  # fmt: skip
+    return code, tau_unsaturated
+
+
 def test_float_fast_path_matches_float_reference_law():
     plant, robot = panda_plant(1e-3)
     dut = FsImpedanceController(plant, robot.model_instance, robot.flange_frame)
@@ -573,7 +587,8 @@ def test_float_fast_path_matches_float_reference_law():
             gains.as_vector(),
             rng.uniform(1.0, 20.0),
         )
-        fast = impedance_torque_float(*args)
+        code, fast = _kernel_law(dut, *args)
+        assert code != sk.LAW_REFERENCE
         reference = impedance_torque(*args)
         # Eq (29) term by term (Cholesky, eigh, inverses) against the
         # eigen-coordinates form: round-off only (measured 2e-14 of the
@@ -600,11 +615,12 @@ def test_zero_stiffness_takes_the_reference_law():
         stiffness,
         DEFAULT_NULL_SPACE_DAMPING,
     )
-    # K^(1/2) is singular, so the fast form does not apply; the result is
-    # the reference's, bit for bit.
-    np.testing.assert_array_equal(
-        impedance_torque_float(*args), impedance_torque(*args)
-    )
+    # K^(1/2) is singular, so the eigen-coordinates form does not apply:
+    # the kernel hands the tick to the term-by-term law, which still gives
+    # finite torques.
+    code, _ = _kernel_law(dut, *args)
+    assert code == sk.LAW_REFERENCE
+    assert np.isfinite(impedance_torque(*args)).all()
 
 
 def test_plant_state_is_set_once_per_state_change():

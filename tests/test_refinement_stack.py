@@ -16,9 +16,10 @@ from kinrefine.diagrams.point_refinement import (
 from kinrefine.diagrams.point_scenario import (
     PointScenario,
 )
-from kinrefine.systems import refinement_stack
+from kinrefine.systems import jit
 from kinrefine.systems.refinement_stack import RefinementStack
 from kinrefine.systems.rls_learner import RlsParams
+from kinrefine.systems.station_backend import numba_available
 
 # The numba backend against the Python one: each logged signal within
 # COMPILED_TOLERANCE of its largest magnitude (at least 1).  The kernels
@@ -63,7 +64,7 @@ def runs(request):
         ),
         "modular": run_point_refinement(scenario, max_time=20.0, fused=False),
     }
-    if refinement_stack.stack_kernel is not None:
+    if numba_available():
         results["numba"] = run_point_refinement(
             scenario, max_time=20.0, fused=True, backend="numba"
         )
@@ -176,13 +177,13 @@ def test_numba_backend_matches_python(runs):
 def test_backend_option(dmp, monkeypatch):
     params = RlsParams(K_l=(1.0,) * 6)
     options = {"phase_mode": "wrench", "displacement": "d", "rls_params": params}
-    expected = "python" if refinement_stack.stack_kernel is None else "numba"
+    expected = "numba" if numba_available() else "python"
     assert RefinementStack(dmp, **options).backend == expected
     assert RefinementStack(dmp, **options, backend="python").backend == "python"
     with pytest.raises(ValueError, match="backend"):
         RefinementStack(dmp, **options, backend="cython")
     # Without numba the default falls back to Python; asking for numba fails.
-    monkeypatch.setattr(refinement_stack, "stack_kernel", None)
+    monkeypatch.setattr(jit, "njit", None)
     assert RefinementStack(dmp, **options).backend == "python"
     with pytest.raises(ValueError, match="numba"):
         RefinementStack(dmp, **options, backend="numba")
@@ -249,7 +250,7 @@ def _gain_port_session(dmp, K_l_source, backend):
 @pytest.mark.parametrize(
     "backend",
     ["python", pytest.param("numba", marks=pytest.mark.slow)]
-    if refinement_stack.stack_kernel
+    if numba_available()
     else ["python"],
 )
 def test_the_gain_port_replaces_the_parameter(dmp, backend):
@@ -281,7 +282,7 @@ def _pushed_nu(dmp, backend, phase_gains=None):
 @pytest.mark.parametrize(
     "backend",
     ["python", pytest.param("numba", marks=pytest.mark.slow)]
-    if refinement_stack.stack_kernel
+    if numba_available()
     else ["python"],
 )
 def test_phase_gains_are_a_context_parameter(dmp, backend):

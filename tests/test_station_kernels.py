@@ -1,11 +1,12 @@
-"""The compiled station kernels against the systems' Python reference code.
+"""The compiled station kernels against their interpreted copy.
 
 Each station system (FsImpedanceController, HumanOperator,
 WristForceTorqueSensor, AutonomousDrive) is built twice, ``backend="numba"``
-and ``backend="python"``, fed the same inputs, and compared.  The operator
-and the sensor's bias, noise and low-pass are plain float arithmetic in the
-Python order: compared exactly.  The impedance law and the products that
-numpy hands to OpenBLAS / LAPACK are compared to round-off (see
+and ``backend="python"`` (the same kernels run by CPython,
+:func:`kinrefine.systems.jit.interpreted`), fed the same inputs, and
+compared.  The operator, the sensor and the drive are plain float
+arithmetic: compared exactly.  The impedance law's eigensolve is numba's
+``eigh`` against numpy's: compared to round-off (see
 :mod:`kinrefine.systems.station_kernels`).
 """
 
@@ -18,6 +19,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.analysis import Simulator
 
+from kinrefine.systems import jit, stack_kernel
 from kinrefine.systems import station_kernels as sk
 from kinrefine.systems.autonomous_drive import AutonomousDrive
 from kinrefine.systems.fs_impedance import FsImpedanceController
@@ -66,6 +68,32 @@ def test_backend_choice():
     assert HumanOperator(_curve(), [Leg()]).backend == "numba"
     with pytest.raises(ValueError, match="backend"):
         resolve_backend("cython")
+
+
+def test_the_interpreted_copy_runs_no_compiled_code():
+    copy = jit.interpreted(sk)
+    assert copy is jit.interpreted(sk)  # made once
+    assert copy is not sk and copy.__name__.endswith(jit.INTERPRETED_SUFFIX)
+    for name in ("impedance_law", "operator_update", "sensor_update", "drive_wrench"):
+        assert jit.is_compiled(getattr(sk, name)), name
+        assert not jit.is_compiled(getattr(copy, name)), name
+    # A kernel imported from another module is that module's interpreted
+    # copy's, not the compiled one (the copy calls nothing compiled).
+    assert copy.quat_log_relative is jit.interpreted(stack_kernel).quat_log_relative
+    assert not any(jit.is_compiled(value) for value in vars(copy).values())
+
+
+def test_without_numba_the_decorator_is_the_identity(monkeypatch):
+    monkeypatch.setattr(jit, "njit", None)
+
+    def kernel(x):
+        return 2.0 * x
+
+    assert jit.njit_cached(kernel) is kernel
+    assert jit.interpreted(sk) is sk  # nothing to interpret
+    assert default_backend() == "python"
+    with pytest.raises(ValueError, match="numba"):
+        resolve_backend("numba")
 
 
 def test_warm_up_is_recorded():
