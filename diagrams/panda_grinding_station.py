@@ -56,15 +56,10 @@ from kinrefine.diagrams.station import (
     TIME_STEP,
     Station,
     StationRun,
-    add_drive,
-    add_hand,
+    add_guided_compliant_arm,
     add_loggers,
-    add_operator,
-    add_visualizer,
-    add_wrench_stack,
-    connect_by_name,
+    build_station,
     connect_drive,
-    connect_impedance_controller,
     operator_legs,
     session_ports,
     solve_start_ik,
@@ -78,11 +73,9 @@ from kinrefine.models.panda import add_panda
 from kinrefine.models.tools import add_tool
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.contact_pressing import ContactForceOnBody, PressingOffset
-from kinrefine.systems.fs_impedance import FsImpedanceController
 from kinrefine.systems.human_operator import (
     Leg,
 )
-from kinrefine.systems.rls_learner import RlsParams, displacement_gain
 
 
 def _legs(scenario: PandaGrindingScenario, with_operator: bool):
@@ -165,35 +158,33 @@ def make_grinding_station(
     plant, robot, tool, shoe = (scene[k] for k in ("plant", "robot", "tool", "shoe"))
     target = intended_path(scenario)
 
-    controller = builder.AddSystem(
-        FsImpedanceController(plant, robot.model_instance, tool.frame_E, GRINDING_GAINS)
-    )
-    K_l = displacement_gain(dmp.gains, scenario.learning_fraction)
-    stack = add_wrench_stack(
-        builder,
-        dmp,
-        RlsParams(K_l=tuple(K_l), gamma=scenario.gamma, regressor=scenario.regressor),
-        displacement=scenario.displacement,
-        phase_params=scenario.phase_controller,
-        min_speed=scenario.fs_min_speed,
-    )
     legs, pass_of_leg = _legs(scenario, with_operator)
-    operator = add_operator(builder, target, legs, scenario.operator)
-    drive = add_drive(builder, scenario.phase_controller, scenario.force_limit_N)
+    arm = add_guided_compliant_arm(
+        builder,
+        plant,
+        robot,
+        dmp,
+        scenario,
+        frame_E=tool.frame_E,
+        gains=GRINDING_GAINS,
+        min_speed=scenario.fs_min_speed,
+        target=target,
+        legs=legs,
+        hand_body=tool.body,
+        # The hand holds the grinder at its far end.
+        p_BQ=np.array((0.0, 0.0, tool.length)),
+    )
+    stack, operator, drive, measured = arm.stack, arm.operator, arm.drive, arm.ports
     contact = builder.AddSystem(ContactForceOnBody(tool.body.index()))
     depth = scenario.pressing_depth() if scenario.pressing_compensation else 0.0
     pressing = builder.AddSystem(PressingOffset(depth, scenario.contact_gate_N))
-    add_hand(builder, plant, operator, tool.body, np.array((0.0, 0.0, tool.length)))
 
     connect = builder.Connect
-    measured = connect_impedance_controller(builder, plant, robot, controller, stack)
-    connect_by_name(builder, operator, measured)
     connect(plant.get_contact_results_output_port(), contact.get_input_port())
     connect(measured["p_WT"], pressing.GetInputPort("p_WT"))
     connect(contact.get_output_port(), pressing.GetInputPort("f_W"))
     connect(pressing.get_output_port(), stack.GetInputPort("p_WT"))
     connect(measured["quaternion_WT"], stack.GetInputPort("quaternion_WT"))
-    connect(stack.GetOutputPort("progress"), operator.GetInputPort("progress"))
     # The guard watches the contact force, as [0; f] (the sensor's layout).
     no_torque = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
     guard_input = builder.AddSystem(Multiplexer([3, 3]))
@@ -217,25 +208,18 @@ def make_grinding_station(
             **session_ports(stack, operator),
         },
     )
-    add_visualizer(builder, scene["scene_graph"], meshcat)
-    diagram = builder.Build()
-    return GrindingStation(
-        diagram=diagram,
-        plant=plant,
-        scene_graph=scene["scene_graph"],
-        robot=robot,
+    return build_station(
+        GrindingStation,
+        builder,
+        scene,
+        meshcat,
+        **arm._asdict(),
         tool=tool,
         shoe=shoe,
-        controller=controller,
-        stack=stack,
-        operator=operator,
-        drive=drive,
         loggers=loggers,
         pass_of_leg=pass_of_leg,
         target=target,
         dmp=dmp,
-        K_l=K_l,
-        ports=measured,
     )
 
 

@@ -61,15 +61,11 @@ from kinrefine.diagrams.station import (
     TIME_STEP,
     Station,
     StationRun,
-    add_drive,
-    add_hand,
+    add_guided_compliant_arm,
     add_loggers,
-    add_operator,
-    add_visualizer,
-    add_wrench_stack,
+    build_station,
     connect_by_name,
     connect_drive,
-    connect_impedance_controller,
     operator_legs,
     policy_start_pose,
     session_ports,
@@ -80,10 +76,8 @@ from kinrefine.models.environments import add_peg_hole
 from kinrefine.models.panda import add_panda
 from kinrefine.models.tools import add_tool
 from kinrefine.systems.cdmp import CartesianDmp
-from kinrefine.systems.fs_impedance import FsImpedanceController
 from kinrefine.systems.ft_sensor import FtSensorOptions, WristForceTorqueSensor
 from kinrefine.systems.human_operator import Leg
-from kinrefine.systems.rls_learner import RlsParams, displacement_gain
 
 
 def _guide_profile(scenario: PandaPihScenario) -> list:
@@ -202,42 +196,31 @@ def make_panda_station(
     X_EP = X_FE.inverse() @ X_FS @ X_SP
     target = intended_path(original, scenario, X_EP)
 
-    controller = builder.AddSystem(
-        FsImpedanceController(plant, robot.model_instance, frame_E, PANDA_PIH_GAINS)
-    )
-    K_l = displacement_gain(dmp.gains, scenario.learning_fraction)
-    stack = add_wrench_stack(
-        builder,
-        dmp,
-        RlsParams(K_l=tuple(K_l), gamma=scenario.gamma, regressor=scenario.regressor),
-        displacement=scenario.displacement,
-        phase_params=scenario.phase_controller,
-        min_speed=FS_MIN_SPEED,
-    )
     legs, pass_of_leg = _legs(scenario)
-    operator = add_operator(
+    X_SE = X_FS.inverse() @ X_FE
+    arm = add_guided_compliant_arm(
         builder,
-        target,
-        legs,
-        scenario.operator,
+        plant,
+        robot,
+        dmp,
+        scenario,
+        frame_E=frame_E,
+        gains=PANDA_PIH_GAINS,
+        min_speed=FS_MIN_SPEED,
+        target=target,
+        legs=legs,
+        hand_body=tool.body,
+        p_BQ=X_SE.translation(),
         feel_tangent=scenario.operator_feels_tangent,
     )
-    drive = add_drive(builder, scenario.phase_controller, scenario.force_limit_N)
+    controller, stack, operator, drive, measured = arm[:5]
     sensor = builder.AddSystem(
         WristForceTorqueSensor.ForTool(
             tool, FtSensorOptions(period=TIME_STEP, gravity_compensation=True)
         )
     )
-    X_SE = X_FS.inverse() @ X_FE
-    add_hand(builder, plant, operator, tool.body, X_SE.translation())
-
     connect = builder.Connect
-    measured = connect_impedance_controller(builder, plant, robot, controller, stack)
-    connect_by_name(builder, operator, measured)
     connect_by_name(builder, stack, measured)
-    connect(stack.GetOutputPort("progress"), operator.GetInputPort("progress"))
-    if scenario.operator_feels_tangent:
-        connect(stack.GetOutputPort("t_p"), operator.GetInputPort("t_p"))
     connect_drive(
         builder,
         drive,
@@ -263,19 +246,14 @@ def make_panda_station(
             "p_WE": controller.GetOutputPort("p_WE"),
         },
     )
-    add_visualizer(builder, scene["scene_graph"], meshcat)
-    diagram = builder.Build()
-    return PandaStation(
-        diagram=diagram,
-        plant=plant,
-        scene_graph=scene["scene_graph"],
-        robot=robot,
+    return build_station(
+        PandaStation,
+        builder,
+        scene,
+        meshcat,
+        **arm._asdict(),
         tool=tool,
         frame_E=frame_E,
-        controller=controller,
-        stack=stack,
-        operator=operator,
-        drive=drive,
         sensor=sensor,
         loggers=loggers,
         pass_of_leg=pass_of_leg,
@@ -283,8 +261,6 @@ def make_panda_station(
         X_WH=X_WH,
         X_EP=X_EP,
         dmp=dmp,
-        K_l=K_l,
-        ports=measured,
     )
 
 

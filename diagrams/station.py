@@ -16,6 +16,8 @@ adds its scene and its own systems and wires them with these parts:
   learning stack, the hand and the drive, at :data:`TIME_STEP`;
 * :func:`connect_arm_controller`: an arm's state into its controller,
   the actuation back;
+* :func:`add_guided_compliant_arm`: the compliant (Panda) robot guided by
+  hand, those parts together: the builder both Panda stations share;
 * :func:`connect_impedance_controller`: the compliant robot's
   :class:`~kinrefine.systems.fs_impedance.FsImpedanceController` between
   the plant and the stack, returning the measured pose ports of E;
@@ -42,6 +44,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
@@ -54,9 +57,11 @@ from pydrake.systems.primitives import LogVectorOutput
 from kinrefine.systems.autonomous_drive import AutonomousDrive
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.frenet_serret import frame_at_path_start
+from kinrefine.systems.fs_impedance import FsImpedanceController
 from kinrefine.systems.human_operator import HumanOperator, Leg, TargetPath
 from kinrefine.systems.point_wrench_applier import PointWrenchApplier
 from kinrefine.systems.refinement_stack import RefinementStack
+from kinrefine.systems.rls_learner import RlsParams, displacement_gain
 
 TIME_STEP = 1e-3
 """The plant's, the stack's, the operator's and the loggers' period [s]."""
@@ -201,6 +206,105 @@ def connect_drive(builder, drive, stack, *, wrench_T, quaternion_WT, F_S) -> Non
     connect(stack.GetOutputPort("t_p"), drive.GetInputPort("t_p"))
     connect(F_S, drive.GetInputPort("F_S"))
     connect(drive.GetOutputPort("F_T"), stack.GetInputPort("F_T"))
+
+
+class GuidedArm(NamedTuple):
+    """What :func:`add_guided_compliant_arm` added and wired (unpack it in
+    this order).
+
+    Attributes:
+        controller: the arm's FsImpedanceController.
+        stack: the learning stack (its ``p_WT``, ``quaternion_WT`` and
+            ``F_T`` inputs left to the caller).
+        operator: the hand, reading E's measured motion and the progress.
+        drive: the autonomous drive (its inputs left to the caller,
+            :func:`connect_drive`).
+        ports: E's measured pose and velocity, {"p_WT", "quaternion_WT",
+            "V_WT"} (the Station's ``ports``).
+        K_l: the learner's gain (6,).
+
+    Its fields are the :class:`Station`'s of the same names
+    (``build_station(..., **arm._asdict())``).
+    """
+
+    controller: FsImpedanceController
+    stack: RefinementStack
+    operator: HumanOperator
+    drive: AutonomousDrive
+    ports: dict
+    K_l: np.ndarray
+
+
+def add_guided_compliant_arm(
+    builder,
+    plant,
+    robot,
+    dmp: CartesianDmp,
+    scenario,
+    *,
+    frame_E,
+    gains,
+    min_speed: float,
+    target: TargetPath,
+    legs,
+    hand_body,
+    p_BQ,
+    feel_tangent: bool = False,
+) -> GuidedArm:
+    """The compliant (Panda) robot guided by hand: the builder both Panda
+    stations share.
+
+    Adds the :class:`~kinrefine.systems.fs_impedance.FsImpedanceController`
+    at ``frame_E`` with ``gains`` (:func:`connect_impedance_controller`), the
+    wrench stack on ``dmp`` (:func:`add_wrench_stack`; K_l of eq 21 at the
+    scenario's kappa, its ``displacement``, ``gamma``, ``regressor`` and
+    ``phase_controller``), the operator with the scenario's ``operator``
+    parameters over ``legs`` along ``target`` (:func:`add_operator`; it
+    reads E's measured motion and the stack's progress, and with
+    ``feel_tangent`` its t_p), its wrench on ``hand_body`` at p_BQ
+    (:func:`add_hand`) and the drive with its guard at the scenario's
+    ``force_limit_N`` (:func:`add_drive`).  What the stations do
+    differently (what the stack measures, what the guard watches) is left
+    to the caller.
+    """
+    controller = builder.AddSystem(
+        FsImpedanceController(plant, robot.model_instance, frame_E, gains)
+    )
+    K_l = displacement_gain(dmp.gains, scenario.learning_fraction)
+    stack = add_wrench_stack(
+        builder,
+        dmp,
+        RlsParams(K_l=tuple(K_l), gamma=scenario.gamma, regressor=scenario.regressor),
+        displacement=scenario.displacement,
+        phase_params=scenario.phase_controller,
+        min_speed=min_speed,
+    )
+    operator = add_operator(
+        builder, target, legs, scenario.operator, feel_tangent=feel_tangent
+    )
+    drive = add_drive(builder, scenario.phase_controller, scenario.force_limit_N)
+    add_hand(builder, plant, operator, hand_body, p_BQ)
+    measured = connect_impedance_controller(builder, plant, robot, controller, stack)
+    connect_by_name(builder, operator, measured)
+    builder.Connect(stack.GetOutputPort("progress"), operator.GetInputPort("progress"))
+    if feel_tangent:
+        builder.Connect(stack.GetOutputPort("t_p"), operator.GetInputPort("t_p"))
+    return GuidedArm(controller, stack, operator, drive, measured, K_l)
+
+
+def build_station(station_class, builder, scene: dict, meshcat=None, **fields):
+    """Draw the scene in ``meshcat`` (None: no drawing), build the diagram
+    and return it as ``station_class`` (a :class:`Station`), its ``plant``,
+    ``scene_graph`` and ``robot`` taken from ``scene`` and everything else
+    from ``fields``."""
+    add_visualizer(builder, scene["scene_graph"], meshcat)
+    return station_class(
+        diagram=builder.Build(),
+        plant=scene["plant"],
+        scene_graph=scene["scene_graph"],
+        robot=scene["robot"],
+        **fields,
+    )
 
 
 def add_hand(builder, plant, operator, body, p_BQ) -> PointWrenchApplier:
@@ -372,14 +476,17 @@ def start_station(
 
 __all__ = [
     "TIME_STEP",
+    "GuidedArm",
     "Station",
     "StationRun",
     "add_drive",
+    "add_guided_compliant_arm",
     "add_hand",
     "add_loggers",
     "add_operator",
     "add_visualizer",
     "add_wrench_stack",
+    "build_station",
     "connect_arm_controller",
     "connect_by_name",
     "connect_drive",
