@@ -8,7 +8,8 @@ Usage::
 Writes ``DIR/stability.json`` and the figure ``learning_boundary`` (PDF and
 PNG): the boundary K_l against k_env, predicted (the pass map, the
 frozen-time bound at the P the pass reaches, the old frozen bound) and
-found by bisection of the full stack, on the same axes.  The model is
+found by bisection of the full stack, on the same axes; the pass map
+twice, with the plan's nu and with the phase loop of eq (18).  The model is
 :mod:`kinrefine.analysis.learning_loop`, the runs
 :mod:`kinrefine.analysis.learning_empirical`; the table
 docs/experiments/stability_learning.md.
@@ -24,8 +25,12 @@ docs/experiments/stability_learning.md.
 * ``k_env_grid`` [N/m] (K,); ``parameters``: the reduced loop at each
   (:class:`~kinrefine.analysis.admittance_loop.AdmittanceLoopParams`, SI).
 * ``predicted``: {method: (K,)} K_l [m/N]: ``pass_map`` (bisection on the
-  pass map, the prediction), ``frozen_time`` (the frozen-time bound at the
-  rho the pass reaches), ``old_frozen`` (rho 0.386, the frozen learner).
+  pass map with the plan's nu), ``phase_loop`` (the pass map with nu from
+  eq 18 on the modelled hand's force, failing by the runs' rule: diverged
+  or stalled; 0 where it stalls at every gain), ``phase_loop_tremor`` (the
+  same with the hand's tremor), ``frozen_time`` (the frozen-time bound at
+  the rho the pass reaches), ``old_frozen`` (rho 0.386, the frozen
+  learner).
 * ``scenario_gain``: (K,) the scenario's own K_l, kappa 0.5 of wrench_gain
   with k_env as its reference [m/N].
 * ``rho``: the pass's loop gain: ``t`` [s], ``rho`` (every 10th tick),
@@ -34,7 +39,7 @@ docs/experiments/stability_learning.md.
   ``divergent`` (the bracket) [m/N], ``boundary`` (their geometric mean),
   ``runs`` [[K_l, failed, peak_force_N], ...] (failed: diverged, or the
   pass stalled short of progress 0.5); with ``ratio``: {method:
-  prediction / boundary} (goal: pass_map in 0.67-1.0).
+  prediction / boundary} (goal: in 0.67-1.0).
 """
 
 from __future__ import annotations
@@ -73,6 +78,20 @@ METHODS = {
         "impedance's feed-forward of p' and p''); bisection on the "
         "divergence criterion",
     },
+    "phase_loop": {
+        "model": "pass map with the phase loop",
+        "what": "the pass map with nu from eq (18) on the modelled hand's "
+        "force (the push along its chord, the normal pull's part along t_p, "
+        "t_p tilted by the learned normal velocity), the phase advancing by "
+        "it, the learner fed eq (22)'s d' along the normal; fails by the "
+        "runs' rule (force criterion, or progress below pass_reach); "
+        "bisection from the pass map's boundary",
+    },
+    "phase_loop_tremor": {
+        "model": "pass map with the phase loop",
+        "what": "phase_loop with the hand's tremor (the operator's seeded "
+        "force noise, the runs' realization) as a force on the tool",
+    },
     "frozen_time": {
         "model": "sampled linear",
         "what": "frozen bound K_l*(1; nu) / rho at every tick at speed, rho "
@@ -92,6 +111,16 @@ METHODS = {
 }
 
 
+PREDICTIONS = (
+    "pass_map",
+    "phase_loop",
+    "phase_loop_tremor",
+    "frozen_time",
+    "old_frozen",
+)
+"""The predictions of ``stability.json``'s ``predicted`` (METHODS)."""
+
+
 def _finite_or_none(value):
     return float(value) if math.isfinite(value) else None
 
@@ -107,10 +136,23 @@ def predictions(k_env: float) -> dict:
     if key not in _PREDICTIONS:
         params, trajectory, offset = empirical.point_model(key)
         frozen_time = learning_loop.predicted_boundary(params, trajectory)
+        pass_map = learning_loop.pass_boundary(
+            params, trajectory, offset, feedforward=empirical.FEEDFORWARD
+        )
+        # The phase loop's bisections start where the runs' does: at the
+        # plan-nu pass map's boundary.
+        phase_loop = {
+            name: learning_loop.phase_loop_boundary(
+                params,
+                empirical.point_phase_loop(key, tremor=tremor),
+                pass_map,
+                feedforward=empirical.FEEDFORWARD,
+            )
+            for name, tremor in (("phase_loop", False), ("phase_loop_tremor", True))
+        }
         _PREDICTIONS[key] = {
-            "pass_map": learning_loop.pass_boundary(
-                params, trajectory, offset, feedforward=empirical.FEEDFORWARD
-            ),
+            "pass_map": pass_map,
+            **phase_loop,
             "frozen_time": frozen_time["K_l"],
             "old_frozen": critical_gain(params),
             "params": params,
@@ -140,7 +182,7 @@ def compute_learning_report(quick: bool = False, workers: int = 2) -> dict:
         "leg": list(empirical.CONTACT_LEG),
     }
     report["k_env_grid"] = k_env.tolist()
-    names = ("pass_map", "frozen_time", "old_frozen")
+    names = PREDICTIONS
     at = [predictions(float(k)) for k in k_env]
     report["parameters"] = [asdict(entry["params"]) for entry in at]
     report["predicted"] = {
@@ -208,14 +250,16 @@ def plot_learning_report(report: dict, out: Path) -> list[Path]:
     k_env = np.array(report["k_env_grid"])
     figure, axes = plt.subplots(figsize=(SINGLE_COLUMN_WIDTH, 2.8))
     styles = {
-        "pass_map": ("C0", "-", "pass map (prediction)"),
+        "pass_map": ("C0", "-", "pass map (plan nu)"),
+        "phase_loop": ("C2", "-", "pass map, phase loop (eq 18)"),
+        "phase_loop_tremor": ("C4", "-.", "phase loop, hand's tremor"),
         "frozen_time": ("C1", "--", "frozen-time at the pass's rho"),
         "old_frozen": ("k", ":", "old frozen bound (rho 0.386)"),
     }
     for name, (color, style, label) in styles.items():
-        values = np.array(
-            [np.nan if v is None else v for v in report["predicted"][name]]
-        )
+        # None (inf) and 0 (the phase loop stalls at every gain) have no
+        # place on the log axis.
+        values = np.array([np.nan if not v else v for v in report["predicted"][name]])
         axes.plot(k_env, values, color=color, linestyle=style, label=label)
     axes.plot(k_env, report["scenario_gain"], color="0.6", lw=0.7, label="scenario K_l")
     labelled = set()

@@ -30,6 +30,7 @@ from pydrake.systems.analysis import Simulator
 
 from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
 from kinrefine.analysis.learning_loop import (
+    PhaseLoop,
     RhoTrajectory,
     force_limit,
     leg_nu,
@@ -37,15 +38,21 @@ from kinrefine.analysis.learning_loop import (
 )
 from kinrefine.analysis.stability import bisect_stable_gain
 from kinrefine.diagrams.point_refinement import (
+    FS_MIN_SPEED,
     PointScenario,
     bump,
     make_point_diagram,
     place_tool_at_start,
+    target_path_for,
 )
 from kinrefine.models.demonstrations import peg_in_hole_approach
 from kinrefine.models.validation import positive_finite
-from kinrefine.systems.cdmp import CartesianDmp
-from kinrefine.systems.human_operator import OperatorParams
+from kinrefine.systems.cdmp import END_ZONE, CartesianDmp
+from kinrefine.systems.human_operator import (
+    NOISE_BLOCK_SIZE,
+    OperatorParams,
+    _chord_directions,
+)
 from kinrefine.systems.operator_perception import OperatorPerception
 from kinrefine.systems.rls_learner import RlsParams
 
@@ -142,6 +149,99 @@ def point_model(k_env: float) -> tuple[AdmittanceLoopParams, RhoTrajectory, np.n
     trajectory = rho_trajectory(dmp, rls, nu)
     progress = -np.log(trajectory.phase) / dmp.gains.alpha_s
     return params, trajectory, scenario.offset_middle_m * bump(progress)
+
+
+def hand_tremor(operator: OperatorParams, steps: int, time_step: float = 1e-3):
+    """The operator's force noise (steps, 3) [N] in the world: the same
+    first-order low-pass of the same seeded white noise as
+    :class:`~kinrefine.systems.human_operator.HumanOperator` (its force
+    columns), the realization of a run."""
+    decay = math.exp(-2.0 * math.pi * operator.noise_bandwidth * time_step)
+    drive = math.sqrt(1.0 - decay * decay) * operator.force_noise_std
+    blocks = -(-steps // NOISE_BLOCK_SIZE)
+    white = np.concatenate(
+        [
+            np.random.default_rng((operator.noise_seed, block)).standard_normal(
+                (NOISE_BLOCK_SIZE, 6)
+            )[:, 3:6]
+            for block in range(blocks)
+        ]
+    )[:steps]
+    noise = np.zeros((steps, 3))
+    state = np.zeros(3)
+    for k in range(steps):
+        state = decay * state + drive * white[k]
+        noise[k] = state
+    return noise
+
+
+def point_phase_loop(k_env: float, *, tremor: bool = False) -> PhaseLoop:
+    """The phase loop of one run (:class:`~kinrefine.analysis.learning_loop.
+    PhaseLoop`): the learner of :func:`point_model`, the scenario's hand
+    (push gain, lead, reaction delay, the leg's tolerance and patience) and
+    eq (18)'s gains, the geometry of its target path.
+
+    The geometry is computed, not fitted: the hand's push directions are
+    the operator's own chords of
+    :func:`~kinrefine.diagrams.point_refinement.target_path_for`'s path
+    (:func:`~kinrefine.systems.human_operator._chord_directions`), each
+    projected on the nominal rollout's tangent t_0 and the offset's normal n
+    (up made normal to t_0, as target_path_for builds it) at its progress;
+    path_speed is the rollout's |v| at nu = 1 there.  ``tremor``: with the
+    hand's force noise of the run (:func:`hand_tremor`, the operator's seed).
+    """
+    scenario = point_scenario(k_env)
+    dmp = _policy(scenario.num_kernels)
+    target, rollout = target_path_for(dmp, scenario)
+    progress, directions = _chord_directions(target)
+    progress, directions = np.array(progress), np.array(directions)
+    # t_0 as the Frenet-Serret frame has it: the nominal velocity's
+    # direction, held where the path is slower than FS_MIN_SPEED (at the
+    # start the frame the stack starts with, the first moving tangent).
+    speed = np.linalg.norm(rollout.v, axis=1)
+    moving = np.flatnonzero(speed >= FS_MIN_SPEED)
+    held = moving[
+        np.clip(np.searchsorted(moving, np.arange(speed.size), "right") - 1, 0, None)
+    ]
+    tangent = rollout.v[held] / speed[held, None]
+    up = np.array((0.0, 0.0, 1.0))
+    normal = up - (tangent @ up)[:, None] * tangent
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    at = np.clip(np.searchsorted(rollout.progress, progress), 0, rollout.p.shape[0] - 1)
+    chord = np.stack(
+        (
+            np.einsum("ij,ij->i", directions, tangent[at]),
+            np.einsum("ij,ij->i", directions, normal[at]),
+        ),
+        axis=1,
+    )
+    operator = scenario.operator
+    middle = scenario.offset_middle_m
+    return PhaseLoop(
+        dmp=dmp,
+        rls=RlsParams(
+            forgetting=scenario.forgetting,
+            gamma=scenario.learner_setting("gamma"),
+            regressor=scenario.learner_setting("regressor"),
+        ),
+        progress=progress,
+        chord=chord,
+        path_speed=speed[at],
+        offset=lambda sigma: middle * float(bump(sigma)),
+        push_gain=operator.push_gain,
+        max_lead=operator.max_lead,
+        reaction_delay=operator.reaction_delay,
+        leg=CONTACT_LEG,
+        tolerance=operator.tolerance,
+        patience=operator.patience,
+        phase=scenario.phase_controller,
+        seconds=RUN_SECONDS,
+        pass_reach=PASS_REACH,
+        min_speed=FS_MIN_SPEED,
+        end_zone=END_ZONE,
+        frame=np.stack((tangent[at], normal[at]), axis=1),
+        noise=hand_tremor(operator, round(RUN_SECONDS / 1e-3)) if tremor else None,
+    )
 
 
 @dataclass(frozen=True)

@@ -198,6 +198,47 @@ def test_a_stiff_hand_stalls_the_pass_before_the_pass_map_diverges():
     assert predicted > 2.0 * stalls.K_l, predicted
 
 
+def test_the_phase_loop_stalls_the_stiff_pass_where_the_stack_does():
+    # At 1e6 N/m and K_l ~ 0 nothing is learned: the unlearned offset's
+    # pull, through the hand's chord (c_n 0.12 at progress 0.37), cancels
+    # the 20 N push along t_p and eq (18) stops the phase.  The stack
+    # stopped at progress 0.374 (run_contact_segment(1e6, 1e-6),
+    # docs/experiments/stability_learning.md); the model's geometry is
+    # computed from the target path, not fitted.  Tolerance 0.005: the
+    # stall sits where F . t_p falls to the 1 N deadband, and the pull grows
+    # ~300 N per unit progress there, so the run's 0.3 N tremor (not in
+    # this noiseless model) moves it by ~0.001, the operator's chord table
+    # (steps of 0.0025) by as much.  At K_l 0.2 the stack completes (0.59):
+    # the learned offset no longer cancels the push.
+    params, _, _ = learning_empirical.point_model(1e6)
+    loop = learning_empirical.point_phase_loop(1e6)
+    stall = learning_loop.simulate_phase_loop(params, loop, 1e-6)
+    assert stall.reached == pytest.approx(0.374, abs=0.005)
+    assert learning_loop.phase_loop_fails(params, loop, 1e-6)
+    assert not learning_loop.phase_loop_fails(params, loop, 0.2)
+
+
+@pytest.mark.slow
+def test_the_phase_loop_predicts_the_stiff_boundary():
+    # The pass map with the phase loop (eq 18 on the modelled hand's force,
+    # the learner fed eq 22's d') against the full stack's bisection at
+    # 1e6 N/m: completes at 0.401, fails (stalls) at 0.476 (stability.json
+    # of the full command, docs/experiments/stability_learning.md).  The
+    # prediction must fall in that bracket; the lower end has the
+    # bisection's rtol (5 %) as slack, as phase_loop_boundary returns the
+    # largest gain it found completing.  The plan-nu pass map predicts 1.13
+    # there, outside.  About 10 s.
+    params, trajectory, offset = learning_empirical.point_model(1e6)
+    guess = learning_loop.pass_boundary(
+        params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
+    )
+    predicted = learning_loop.phase_loop_boundary(
+        params, learning_empirical.point_phase_loop(1e6), guess
+    )
+    assert 0.401 / 1.05 <= predicted <= 0.476, predicted
+    assert guess > 0.476, guess
+
+
 def test_the_learning_loop_cli_refuses_another_variant(tmp_path, capsys):
     import argparse
 
