@@ -27,8 +27,9 @@ docs/experiments/stability_learning.md.
 * ``predicted``: {method: (K,)} K_l [m/N]: ``pass_map`` (bisection on the
   pass map with the plan's nu), ``phase_loop`` (the pass map with nu from
   eq 18 on the modelled hand's force, failing by the runs' rule: diverged
-  or stalled; 0 where it stalls at every gain), ``phase_loop_tremor`` (the
-  same with the hand's tremor), ``frozen_time`` (the frozen-time bound at
+  or stalled; 0 where it stalls at every gain; the normal axis, no
+  noise), ``phase_loop_full`` (the same on both normal axes with the
+  hand's tremor), ``frozen_time`` (the frozen-time bound at
   the rho the pass reaches), ``old_frozen`` (rho 0.386, the frozen
   learner).
 * ``scenario_gain``: (K,) the scenario's own K_l, kappa 0.5 of wrench_gain
@@ -87,9 +88,10 @@ METHODS = {
         "runs' rule (force criterion, or progress below pass_reach); "
         "bisection from the pass map's boundary",
     },
-    "phase_loop_tremor": {
+    "phase_loop_full": {
         "model": "pass map with the phase loop",
-        "what": "phase_loop with the hand's tremor (the operator's seeded "
+        "what": "phase_loop on both normal axes (n and the binormal, the "
+        "same gain vector) with the hand's tremor (the operator's seeded "
         "force noise, the runs' realization) as a force on the tool",
     },
     "frozen_time": {
@@ -114,7 +116,7 @@ METHODS = {
 PREDICTIONS = (
     "pass_map",
     "phase_loop",
-    "phase_loop_tremor",
+    "phase_loop_full",
     "frozen_time",
     "old_frozen",
 )
@@ -144,11 +146,11 @@ def predictions(k_env: float) -> dict:
         phase_loop = {
             name: learning_loop.phase_loop_boundary(
                 params,
-                empirical.point_phase_loop(key, tremor=tremor),
+                empirical.point_phase_loop(key, tremor=tremor, two_axes=tremor),
                 pass_map,
                 feedforward=empirical.FEEDFORWARD,
             )
-            for name, tremor in (("phase_loop", False), ("phase_loop_tremor", True))
+            for name, tremor in (("phase_loop", False), ("phase_loop_full", True))
         }
         _PREDICTIONS[key] = {
             "pass_map": pass_map,
@@ -252,7 +254,7 @@ def plot_learning_report(report: dict, out: Path) -> list[Path]:
     styles = {
         "pass_map": ("C0", "-", "pass map (plan nu)"),
         "phase_loop": ("C2", "-", "pass map, phase loop (eq 18)"),
-        "phase_loop_tremor": ("C4", "-.", "phase loop, hand's tremor"),
+        "phase_loop_full": ("C4", "-.", "phase loop, 2 axes, tremor"),
         "frozen_time": ("C1", "--", "frozen-time at the pass's rho"),
         "old_frozen": ("k", ":", "old frozen bound (rho 0.386)"),
     }

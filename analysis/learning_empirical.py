@@ -175,7 +175,9 @@ def hand_tremor(operator: OperatorParams, steps: int, time_step: float = 1e-3):
     return noise
 
 
-def point_phase_loop(k_env: float, *, tremor: bool = False) -> PhaseLoop:
+def point_phase_loop(
+    k_env: float, *, tremor: bool = False, two_axes: bool = False
+) -> PhaseLoop:
     """The phase loop of one run (:class:`~kinrefine.analysis.learning_loop.
     PhaseLoop`): the learner of :func:`point_model`, the scenario's hand
     (push gain, lead, reaction delay, the leg's tolerance and patience) and
@@ -189,6 +191,7 @@ def point_phase_loop(k_env: float, *, tremor: bool = False) -> PhaseLoop:
     (up made normal to t_0, as target_path_for builds it) at its progress;
     path_speed is the rollout's |v| at nu = 1 there.  ``tremor``: with the
     hand's force noise of the run (:func:`hand_tremor`, the operator's seed).
+    ``two_axes``: the binormal axis b = t_0 x n modelled too.
     """
     scenario = point_scenario(k_env)
     dmp = _policy(scenario.num_kernels)
@@ -207,6 +210,7 @@ def point_phase_loop(k_env: float, *, tremor: bool = False) -> PhaseLoop:
     up = np.array((0.0, 0.0, 1.0))
     normal = up - (tangent @ up)[:, None] * tangent
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    binormal = np.cross(tangent, normal)
     at = np.clip(np.searchsorted(rollout.progress, progress), 0, rollout.p.shape[0] - 1)
     chord = np.stack(
         (
@@ -239,7 +243,8 @@ def point_phase_loop(k_env: float, *, tremor: bool = False) -> PhaseLoop:
         pass_reach=PASS_REACH,
         min_speed=FS_MIN_SPEED,
         end_zone=END_ZONE,
-        frame=np.stack((tangent[at], normal[at]), axis=1),
+        frame=np.stack((tangent[at], normal[at], binormal[at]), axis=1),
+        binormal=np.einsum("ij,ij->i", directions, binormal[at]) if two_axes else None,
         noise=hand_tremor(operator, round(RUN_SECONDS / 1e-3)) if tremor else None,
     )
 

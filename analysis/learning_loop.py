@@ -474,13 +474,16 @@ class PhaseLoop:
             nominal speed t_p holds.
         end_zone: ... and below this progress (the CDMP's nominal rates are
             0 in its first END_ZONE, :meth:`CartesianDmp.nominal_rates`).
-        frame: (M, 2, 3) t_0 and n in the world on the grid; needed with
-            ``noise`` only.
+        frame: (M, 3, 3) t_0, n and b = t_0 x n in the world on the grid;
+            needed with ``noise`` only.
         noise: the hand's tremor, a force on the tool in the world per tick
             (K, 3) [N], or None (off, the pass map's input is the offset
             alone).
         learner_input: ``"d_prime"`` (eq 22's d', the stack's) or
             ``"normal"`` (the pass map's F_n): :func:`simulate_phase_loop`.
+        binormal: (M,) c . b on the grid to model the binormal axis too (a
+            second normal loop, no offset, the same gain vector), or None
+            (the normal axis alone).
     """
 
     dmp: CartesianDmp
@@ -503,6 +506,7 @@ class PhaseLoop:
     frame: np.ndarray | None = None
     noise: np.ndarray | None = None
     learner_input: str = "d_prime"
+    binormal: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -561,13 +565,18 @@ def simulate_phase_loop(
     (``loop.noise``, a world force per tick) adds to the force on the tool:
     its n part to F_n, its t_0 part to F . t_p.
 
-    Assumed (the reduced model): one normal axis, n (the binormal and the
-    tangential axis of the learner are not modelled: a runaway of the
-    learned pose along the path, which the hand does not resist, is not in
-    it); the tool's position along the path is the policy's (the pull's
-    component along t_0, k_env times the tool's lag, and the hand's damping
-    along the path are left out); the path's geometry is planar in
-    (t_0, n) (the chords leave that plane by < 3 % up to progress 0.6);
+    With ``loop.binormal`` the binormal axis b runs the same loop beside n
+    (no offset; the hand pulls it back, the tremor and the chord's small
+    c . b drive it; the gain vector is shared, as P is), and t_p, F . t_p,
+    |F| and d' take its part.
+
+    Assumed (the reduced model): the learner's tangential axis is not
+    modelled (a runaway of the learned pose along the path, which the hand
+    does not resist, is not in it); the tool's position along the path is
+    the policy's (the pull's component along t_0, k_env times the tool's
+    lag, and the hand's damping along the path are left out); without
+    ``loop.binormal`` the path's geometry is planar in (t_0, n) (the chords
+    leave that plane by < 3 % up to progress 0.6);
     t_p is held in the CDMP's first end zone and below the frame's
     min_speed, as the Frenet-Serret frame holds it; the torque term of
     eq (18), the hand's damping of the target's normal rate and the end
@@ -613,6 +622,14 @@ def simulate_phase_loop(
     phase = 1.0
     W = np.zeros(core.n)
     tangent = (1.0, 0.0)
+    # The binormal axis (loop.binormal): its own arm, CDMP, weights and
+    # sensor holds; t_p then has three components.
+    two_axes = loop.binormal is not None
+    chord_b = loop.binormal.tolist() if two_axes else None
+    xb = vb = pb = zb = a_b = 0.0
+    Wb = np.zeros(core.n)
+    holds_b = [0.0] * delay
+    tangent_3 = (1.0, 0.0, 0.0)
     noise, frame = loop.noise, loop.frame
     if noise is not None:
         noise = np.asarray(noise, dtype=float).tolist()
@@ -631,6 +648,7 @@ def simulate_phase_loop(
         reached = max(reached, progress)
         kernel = kernels.forcing_vector(phase)
         f = float(kernel @ W)
+        f_b = float(kernel @ Wb) if two_axes else 0.0
         if holding:
             i = min(max(bisect.bisect_right(grid, anchor) - 1, 0), len(grid) - 2)
             c_t, c_n = chord[i]
@@ -638,10 +656,11 @@ def simulate_phase_loop(
             if noise is not None:
                 # The tremor is a force on the tool: along n it acts as an
                 # offset of the hand's rest by noise_n / k_env.
-                t_w, n_w = frame[j_frame(anchor)]
+                t_w, n_w, b_w = frame[j_frame(anchor)]
                 e = noise[k]
                 noise_n = e[0] * n_w[0] + e[1] * n_w[1] + e[2] * n_w[2]
                 noise_t = e[0] * t_w[0] + e[1] * t_w[1] + e[2] * t_w[2]
+                noise_b = e[0] * b_w[0] + e[1] * b_w[1] + e[2] * b_w[2]
                 o += noise_n / k_env
             F = -k_env * (x - o) - c_env * v
             push = loop.push_gain * (sigma_hand - anchor)
@@ -670,8 +689,33 @@ def simulate_phase_loop(
                 sensed = F * (1.0 - c_n * c_n) + push * c_n - along * a_n
             else:
                 sensed = F
+            if two_axes:
+                # The same hand on two normal axes: F_pull = F n + F_b b,
+                # its part along c removed, t_p = (a_t, a_n, a_b).
+                c_b = chord_b[i]
+                o_b = noise_b / k_env if noise is not None else 0.0
+                F_b = -k_env * (xb - o_b) - c_env * vb
+                a_t, a_n, a_b = path_speed[j], z / tau, zb / tau
+                norm = math.sqrt(a_t * a_t + a_n * a_n + a_b * a_b)
+                if norm >= loop.min_speed and progress >= loop.end_zone:
+                    tangent_3 = (a_t / norm, a_n / norm, a_b / norm)
+                a_t, a_n, a_b = tangent_3
+                c_dot_t = c_t * a_t + c_n * a_n + c_b * a_b
+                pulled = F * c_n + F_b * c_b
+                along = F * a_n + F_b * a_b + (push - pulled) * c_dot_t
+                if noise is not None:
+                    along += noise_t * a_t
+                force = math.sqrt(
+                    max(0.0, F * F + F_b * F_b - pulled * pulled) + push * push
+                )
+                if loop.learner_input == "d_prime":
+                    sensed = F + (push - pulled) * c_n - along * a_n
+                    sensed_b = F_b + (push - pulled) * c_b - along * a_b
+                else:
+                    sensed_b = F_b
         else:
             F = along = force = push = a_n = sensed = 0.0
+            F_b = a_b = sensed_b = 0.0
         nu = hold_reversal(
             speed_from_projections(along, 0.0, phase_params), 1.0, phase_params
         )
@@ -695,6 +739,13 @@ def simulate_phase_loop(
             holds = [sensed, *holds[:-1]]
         else:
             measured = sensed
+        if two_axes:
+            if delay:
+                measured_b = holds_b[-1]
+                holds_b = [sensed_b, *holds_b[:-1]]
+            else:
+                measured_b = sensed_b
+            o_step_b = o_b if holding else xb
         ((a00, a01), (a10, a11)), (b0, b1) = arm[not holding]
         if not holding:
             o = x
@@ -707,13 +758,30 @@ def simulate_phase_loop(
             a00 * x + a01 * v + sum(bi * ui for bi, ui in zip(b0, u)),
             a10 * x + a11 * v + sum(bi * ui for bi, ui in zip(b1, u)),
         )
+        if two_axes:
+            if feedforward:
+                accel_b = rate * rate * (-alpha_beta * pb - alpha_z * zb + f_b)
+                u_b = (pb, rate * zb, accel_b, o_step_b)
+            else:
+                u_b = (pb, 0.0, 0.0, o_step_b)
+            xb, vb = (
+                a00 * xb + a01 * vb + sum(bi * ui for bi, ui in zip(b0, u_b)),
+                a10 * xb + a11 * vb + sum(bi * ui for bi, ui in zip(b1, u_b)),
+            )
         if nu > 0.0:
             Phi_c, Gamma_c = zoh(rate * cdmp_A, rate * cdmp_B, dt)
             p, z = (
                 Phi_c[0, 0] * p + Phi_c[0, 1] * z + Gamma_c[0, 0] * f,
                 Phi_c[1, 0] * p + Phi_c[1, 1] * z + Gamma_c[1, 0] * f,
             )
+            if two_axes:
+                pb, zb = (
+                    Phi_c[0, 0] * pb + Phi_c[0, 1] * zb + Gamma_c[0, 0] * f_b,
+                    Phi_c[1, 0] * pb + Phi_c[1, 1] * zb + Gamma_c[1, 0] * f_b,
+                )
         W += gain * (K_l * measured)
+        if two_axes:
+            Wb += gain * (K_l * measured_b)
         phase = max(s_end, phase * math.exp(-alpha_s * nu * dt / tau))
         # The hand's update (HumanOperator._update): it reads the progress
         # of this tick, sees the one reaction_delay old, and moves sigma_H.

@@ -239,6 +239,25 @@ def test_the_phase_loop_predicts_the_stiff_boundary():
     assert guess > 0.476, guess
 
 
+@pytest.mark.slow
+def test_the_full_phase_loop_predicts_the_10_4_boundary():
+    # The phase loop on both normal axes with the hand's tremor (the run's
+    # own seeded realization) against the full stack's bisection at
+    # 1e4 N/m: completes at 0.724, fails (stalls) at 0.861 (the full
+    # command's stability.json).  The prediction must fall in that bracket,
+    # the lower end with the bisection's rtol (5 %) as slack.  It rests on
+    # the noise: other seeds give 0.66-0.76, the noiseless model 1.07
+    # (docs/experiments/stability_learning.md); the plan-nu pass map 2.05.
+    # About 15 s.
+    params, trajectory, offset = learning_empirical.point_model(1e4)
+    guess = learning_loop.pass_boundary(
+        params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
+    )
+    loop = learning_empirical.point_phase_loop(1e4, tremor=True, two_axes=True)
+    predicted = learning_loop.phase_loop_boundary(params, loop, guess)
+    assert 0.724 / 1.05 <= predicted <= 0.861, predicted
+
+
 def test_the_learning_loop_cli_refuses_another_variant(tmp_path, capsys):
     import argparse
 
