@@ -770,7 +770,7 @@ class HumanOperator(LeafSystem):
         self._time_step = time_step
         self._push_gain = float(params.push_gain)
         self._anticipate = bool(params.anticipate)
-        self._push_directions = _chord_directions(target)
+        self._push_directions = chord_directions(target)
         # (K / T_c, K_r / T_c, dt / T_leak, bounds) of the visual correction.
         self._correction = (
             (
@@ -1131,7 +1131,7 @@ PUSH_CHORD = 0.05
 """Half-width [progress] of the chord that gives the push direction."""
 
 
-def _chord_directions(target):
+def chord_directions(target):
     """Unit chords p(sigma + h) - p(sigma - h) along the target path.
 
     The direction in which the operator pushes: the path's tangent, taken
@@ -1173,6 +1173,7 @@ __all__ = [
     "OperatorParams",
     "OperatorStateIndex",
     "TargetPath",
+    "chord_directions",
     "hand_wrench",
     "validate_plan",
 ]

@@ -44,7 +44,7 @@ DELAYED = {"anticipate": False}
 # 90 deg about world z over the path: slerp has a closed form to compare with.
 Q_END = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))
 # The progress knots on which the push direction is tabulated (documented in
-# HumanOperator._push_direction / _chord_directions: 401 knots, looked up
+# HumanOperator chord_directions: 401 knots, looked up
 # piecewise-constant, the last interval closed at 1).
 CHORD_KNOTS = np.linspace(0.0, 1.0, 401)
 
