@@ -44,6 +44,7 @@ from pydrake.systems.primitives import (
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from kinrefine.analysis.admittance_loop import UR10_NORMAL_STIFFNESS
+from kinrefine.analysis.stability import arm_on_environment
 from kinrefine.analysis.stability_variants import (
     DEMONSTRATION_SPEED,
     PANDA_TASK_INERTIA,
@@ -191,19 +192,12 @@ def state_names(params: PhaseLoopParams) -> tuple:
 
 
 def arm_matrices(params: PhaseLoopParams):
-    """(A_c, B_c) of m x'' = k_r (r - x) - c_r x' - k_e x - c_e x', input r."""
-    m = params.mass
-    A = np.array(
-        [
-            [0.0, 1.0],
-            [
-                -(params.k_robot + params.k_env) / m,
-                -(params.c_robot + params.c_env) / m,
-            ],
-        ]
+    """(A_c, B_c) of m x'' = k_r (r - x) - c_r x' - k_e x - c_e x', input r
+    (:func:`~kinrefine.analysis.stability.arm_on_environment`)."""
+    A, B = arm_on_environment(
+        params.mass, params.k_robot, params.c_robot, params.k_env, params.c_env
     )
-    B = np.array([0.0, params.k_robot / m])
-    return A, B
+    return A, B[:, 0]
 
 
 def discrete_model_parts(params: PhaseLoopParams):

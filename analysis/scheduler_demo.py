@@ -58,6 +58,7 @@ from pydrake.systems.primitives import (
 )
 
 from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
+from kinrefine.analysis.stability import settling_time
 from kinrefine.analysis.stability_multibody import (
     ARMS,
     MultibodyLoop,
@@ -162,13 +163,7 @@ class SchedulerRun:
     def settling_time(self, start: float, end: float, fraction: float) -> float:
         """Time after ``start`` until |F| stays below ``fraction`` of its
         peak on [start, end) [s]; inf if it does not within the window."""
-        window = (self.t >= start) & (self.t < end)
-        magnitude = np.abs(self.F[window])
-        above = np.flatnonzero(magnitude >= fraction * magnitude.max())
-        last = above[-1] + 1
-        if last >= magnitude.size:
-            return math.inf
-        return float(self.t[window][last] - start)
+        return settling_time(self.t, self.F, start, end, fraction)
 
     def residual(self, start: float, end: float) -> float:
         """max |F| over the last second of [start, end) over its peak there."""

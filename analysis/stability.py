@@ -112,19 +112,39 @@ def zoh(A, B, T):
     return exponential[:n, :n], exponential[:n, n:]
 
 
-def _arm_blocks(params: AdmittanceLoopParams):
-    """ZOH (Phi_m, Gamma_m) of the arm against the environment and C_F."""
-    m = params.mass
+def settling_time(t, F, start: float, end: float, fraction: float) -> float:
+    """Time after ``start`` until |F| stays below ``fraction`` of its peak on
+    [start, end) [s] (samples ``t``, ``F``); inf if it does not within the
+    window."""
+    window = (t >= start) & (t < end)
+    magnitude = np.abs(F[window])
+    above = np.flatnonzero(magnitude >= fraction * magnitude.max())
+    last = above[-1] + 1
+    if last >= magnitude.size:
+        return math.inf
+    return float(t[window][last] - start)
+
+
+def arm_on_environment(mass, k_robot, c_robot, k_env, c_env):
+    """(A, B) of the arm's mode on the environment, state [x, x'], input the
+    reference r: m x'' = k_r (r - x) - c_r x' - k_e x - c_e x' (the robot's
+    impedance and the environment in parallel).  The one model of it every
+    loop analysis samples (:func:`zoh`)."""
     A = np.array(
         [
             [0.0, 1.0],
-            [
-                -(params.k_robot + params.k_env) / m,
-                -(params.robot_damping + params.c_env) / m,
-            ],
+            [-(k_robot + k_env) / mass, -(c_robot + c_env) / mass],
         ]
     )
-    B = np.array([[0.0], [params.k_robot / m]])
+    B = np.array([[0.0], [k_robot / mass]])
+    return A, B
+
+
+def _arm_blocks(params: AdmittanceLoopParams):
+    """ZOH (Phi_m, Gamma_m) of the arm against the environment and C_F."""
+    A, B = arm_on_environment(
+        params.mass, params.k_robot, params.robot_damping, params.k_env, params.c_env
+    )
     Phi, Gamma = zoh(A, B, params.time_step)
     return Phi, Gamma[:, 0], np.array([-params.k_env, -params.c_env])
 
@@ -650,13 +670,7 @@ class StiffnessJumpRun:
     def settling_time(self, start: float, end: float, fraction: float = 0.1) -> float:
         """Time after ``start`` until |F| stays below ``fraction`` of its peak
         on [start, end) [s]; inf if it does not within the window."""
-        window = (self.t >= start) & (self.t < end)
-        magnitude = np.abs(self.F[window])
-        above = np.flatnonzero(magnitude >= fraction * magnitude.max())
-        last = above[-1] + 1
-        if last >= magnitude.size:
-            return math.inf
-        return float(self.t[window][last] - start)
+        return settling_time(self.t, self.F, start, end, fraction)
 
     def growth(self, start: float, end: float) -> float:
         """max |F| over the last second of [start, end) over its first

@@ -268,6 +268,28 @@ class MultibodyLoopHandles:
     force_logger: object = None
 
 
+def _add_wall_and_learning(
+    builder, plant, controller_plant, frame_E, p_WS, n_W, params
+):
+    """The normal wall at p_WS (NormalSpringEnvironment on the plant, its
+    wrench applied to it) and the learning axis (CdmpAxis, ForcingLearner),
+    as both multibody loops name them."""
+    environment = builder.AddNamedSystem(
+        "environment",
+        NormalSpringEnvironment(
+            controller_plant, frame_E, p_WS, n_W, params.k_env, params.c_env
+        ),
+    )
+    builder.Connect(plant.get_state_output_port(), environment.GetInputPort("state"))
+    builder.Connect(
+        environment.GetOutputPort("spatial_forces"),
+        plant.get_applied_spatial_force_input_port(),
+    )
+    cdmp = builder.AddNamedSystem("cdmp", CdmpAxis(params))
+    learner = builder.AddNamedSystem("learner", ForcingLearner(params))
+    return environment, cdmp, learner
+
+
 def add_multibody_admittance_loop(
     builder: DiagramBuilder,
     params: AdmittanceLoopParams | None = None,
@@ -321,19 +343,9 @@ def add_multibody_admittance_loop(
     compliance = tcp_compliance(controller_plant, c_context, frame_E, kp)
     robot_stiffness = 1.0 / float(n_W @ compliance @ n_W)
 
-    environment = builder.AddNamedSystem(
-        "environment",
-        NormalSpringEnvironment(
-            controller_plant, frame_E, p_WS, n_W, params.k_env, params.c_env
-        ),
+    environment, cdmp, learner = _add_wall_and_learning(
+        builder, plant, controller_plant, frame_E, p_WS, n_W, params
     )
-    builder.Connect(plant.get_state_output_port(), environment.GetInputPort("state"))
-    builder.Connect(
-        environment.GetOutputPort("spatial_forces"),
-        plant.get_applied_spatial_force_input_port(),
-    )
-    cdmp = builder.AddNamedSystem("cdmp", CdmpAxis(params))
-    learner = builder.AddNamedSystem("learner", ForcingLearner(params))
     ik_hold, joint_map, controller = add_joint_tracking(
         builder, plant, controller_plant, robot, dq_dp, q0, kp, kd, T
     )
@@ -689,19 +701,9 @@ def add_station_admittance_loop(
     p_WS = X_WE.translation()
     R_WS = arm.controller_tool.frame_S.CalcPoseInWorld(controller_context).rotation()
     n_W = np.array(options.normal_W)
-    environment = builder.AddNamedSystem(
-        "environment",
-        NormalSpringEnvironment(
-            arm.controller_plant, frame_E, p_WS, n_W, params.k_env, params.c_env
-        ),
+    environment, cdmp, learner = _add_wall_and_learning(
+        builder, plant, arm.controller_plant, frame_E, p_WS, n_W, params
     )
-    builder.Connect(plant.get_state_output_port(), environment.GetInputPort("state"))
-    builder.Connect(
-        environment.GetOutputPort("spatial_forces"),
-        plant.get_applied_spatial_force_input_port(),
-    )
-    cdmp = builder.AddNamedSystem("cdmp", CdmpAxis(params))
-    learner = builder.AddNamedSystem("learner", ForcingLearner(params))
     p_WD = builder.AddNamedSystem(
         "p_WD",
         AffineSystem(

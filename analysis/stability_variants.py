@@ -47,7 +47,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from kinrefine.analysis.admittance_loop import DEFAULT_RLS_GAIN
-from kinrefine.analysis.stability import cdmp_blocks, zoh
+from kinrefine.analysis.stability import arm_on_environment, cdmp_blocks, zoh
 from kinrefine.models.validation import as_array, finite, positive_finite
 from kinrefine.systems.cdmp import DmpGains
 
@@ -147,17 +147,9 @@ LWR4_TANGENT = CompliantLoopParams(
 
 def _arm(params: CompliantLoopParams):
     """ZOH (Phi, Gamma) of the arm against the environment, input p_d."""
-    m = params.mass
-    A = np.array(
-        [
-            [0.0, 1.0],
-            [
-                -(params.k_robot + params.k_env) / m,
-                -(params.robot_damping + params.c_env) / m,
-            ],
-        ]
+    A, B = arm_on_environment(
+        params.mass, params.k_robot, params.robot_damping, params.k_env, params.c_env
     )
-    B = np.array([[0.0], [params.k_robot / m]])
     Phi, Gamma = zoh(A, B, params.time_step)
     return Phi, Gamma[:, 0]
 
