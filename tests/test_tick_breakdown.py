@@ -140,7 +140,7 @@ def test_the_panda_station_tick_is_split_by_its_callbacks(pih_breakdown):
     calls = {label: row["calls_per_tick"] for label, row in callbacks.items()}
     assert calls["FsImpedanceController _calc_kinematics"] == pytest.approx(1.0)
     assert calls["FsImpedanceController _calc_torques"] == pytest.approx(1.0)
-    assert calls["HumanOperator _calc_wrenches_compiled"] == pytest.approx(2.0)
+    assert calls["HumanOperator _calc_wrenches"] == pytest.approx(2.0)
     for system in (
         "RefinementStack",
         "HumanOperator",
