@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from kinrefine.analysis import learning_empirical as empirical
-from kinrefine.analysis import learning_loop
+from kinrefine.analysis import learning_loop, phase_pass_map
 from kinrefine.analysis.stability import critical_gain
 from kinrefine.diagrams.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
 from kinrefine.models.files import atomic_write_bytes
@@ -144,7 +144,7 @@ def predictions(k_env: float) -> dict:
         # The phase loop's bisections start where the runs' does: at the
         # plan-nu pass map's boundary.
         phase_loop = {
-            name: learning_loop.phase_loop_boundary(
+            name: phase_pass_map.phase_loop_boundary(
                 params,
                 empirical.point_phase_loop(key, tremor=tremor, two_axes=tremor),
                 pass_map,

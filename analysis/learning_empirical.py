@@ -30,11 +30,13 @@ from pydrake.systems.analysis import Simulator
 
 from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
 from kinrefine.analysis.learning_loop import (
-    PhaseLoop,
     RhoTrajectory,
     force_limit,
     leg_nu,
     rho_trajectory,
+)
+from kinrefine.analysis.phase_pass_map import (
+    PhaseLoop,
 )
 from kinrefine.analysis.stability import bisect_stable_gain
 from kinrefine.diagrams.point_refinement import (

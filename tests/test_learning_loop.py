@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from kinrefine.analysis import learning_empirical, learning_loop
+from kinrefine.analysis import learning_empirical, learning_loop, phase_pass_map
 from kinrefine.analysis.admittance_loop import (
     DEFAULT_RLS_GAIN,
     AdmittanceLoopParams,
@@ -212,10 +212,10 @@ def test_the_phase_loop_stalls_the_stiff_pass_where_the_stack_does():
     # the learned offset no longer cancels the push.
     params, _, _ = learning_empirical.point_model(1e6)
     loop = learning_empirical.point_phase_loop(1e6)
-    stall = learning_loop.simulate_phase_loop(params, loop, 1e-6)
+    stall = phase_pass_map.simulate_phase_loop(params, loop, 1e-6)
     assert stall.reached == pytest.approx(0.374, abs=0.005)
-    assert learning_loop.phase_loop_fails(params, loop, 1e-6)
-    assert not learning_loop.phase_loop_fails(params, loop, 0.2)
+    assert phase_pass_map.phase_loop_fails(params, loop, 1e-6)
+    assert not phase_pass_map.phase_loop_fails(params, loop, 0.2)
 
 
 @pytest.mark.slow
@@ -232,7 +232,7 @@ def test_the_phase_loop_predicts_the_stiff_boundary():
     guess = learning_loop.pass_boundary(
         params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
     )
-    predicted = learning_loop.phase_loop_boundary(
+    predicted = phase_pass_map.phase_loop_boundary(
         params, learning_empirical.point_phase_loop(1e6), guess
     )
     assert 0.401 / 1.05 <= predicted <= 0.476, predicted
@@ -254,7 +254,7 @@ def test_the_full_phase_loop_predicts_the_10_4_boundary():
         params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
     )
     loop = learning_empirical.point_phase_loop(1e4, tremor=True, two_axes=True)
-    predicted = learning_loop.phase_loop_boundary(params, loop, guess)
+    predicted = phase_pass_map.phase_loop_boundary(params, loop, guess)
     assert 0.724 / 1.05 <= predicted <= 0.861, predicted
 
 
