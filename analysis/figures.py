@@ -17,6 +17,9 @@ figure                 source                     drawn by
 ``convergence``        ``point_a/b/c``            ``plot_convergence``
 ``speed_profile``      ``point_a``                ``plot_speed_profile``
 ``batch_vs_recursive`` ``point_a``                ``plot_batch_against_recursive``
+``pih_paths_3d``       ``panda-pih(-paper)``      ``plot_pih_paths_3d``
+``grinding_paths_3d``  ``panda-grinding(-paper)`` ``plot_grinding_paths_3d``
+``bimanual_paths_3d``  ``dual-lwr-poles(-paper)`` ``plot_bimanual_paths_3d``
 ``stability_V_*``      ``stability_V``            ``kinrefine stability``
 =====================  =========================  ==============================
 
@@ -30,6 +33,11 @@ figure                 source                     drawn by
 * ``speed_profile``: nu(s) before and after the velocity pass (variant a).
 * ``batch_vs_recursive``: the recursive learner against the batch baseline
   (ref [16]) replayed three ways (variant a).
+* ``pih_paths_3d``, ``grinding_paths_3d``, ``bimanual_paths_3d``: Figs 3
+  and 5 in 3-D as the paper draws them, and an analogue of its Fig. 7 (the
+  bimanual carry), one panel per method: kinrefine's defaults and the
+  paper's method (``method: paper``; a source ``NAME-paper`` runs it),
+  each titled with its outcome (:mod:`kinrefine.analysis.method_figures`).
 * ``stability_V_LOOP_stability_map``, ``..._critical_gain``,
   ``..._eigenvalue_loci`` (and whatever else ``kinrefine stability`` draws)
   for each variant V and each of its loops.
@@ -83,6 +91,7 @@ from kinrefine.analysis.refinement_plots import (
     plot_speed_profile,
 )
 from kinrefine.analysis.stability_cli import add_stability_parser
+from kinrefine.diagrams.methods import METHODS
 from kinrefine.models.files import atomic_write_text
 from kinrefine.systems.output_folder import staged_output
 
@@ -97,6 +106,9 @@ FIGURE_NAMES = (
     "convergence",
     "speed_profile",
     "batch_vs_recursive",
+    "pih_paths_3d",
+    "grinding_paths_3d",
+    "bimanual_paths_3d",
     "stability",
 )
 """What ``--only`` selects (``stability``: every stability figure)."""
@@ -122,9 +134,16 @@ EXPECTED_SECONDS = {
         "point_a": 80.0,
         "panda-pih": 70.0,
         "panda-grinding": 70.0,
+        "dual-lwr-poles": 150.0,
         "stability_b": 20.0,
     },
-    True: {"point": 6.0, "point_a": 25.0, "panda-pih": 25.0, "panda-grinding": 25.0},
+    True: {
+        "point": 6.0,
+        "point_a": 25.0,
+        "panda-pih": 25.0,
+        "panda-grinding": 25.0,
+        "dual-lwr-poles": 50.0,
+    },
 }
 """Wall time of each source as measured on a 2-core machine shared with
 other jobs [s], by quick; only for the progress line's ETA, which is
@@ -138,6 +157,11 @@ _TITLES = {
     "convergence": "point scenario: RMS error per pass, variants a, b, c",
     "speed_profile": "point scenario (a): nu(s) before and after the velocity pass",
     "batch_vs_recursive": "point scenario (a): batch regression against recursive",
+    "pih_paths_3d": "peg-in-hole in 3-D (Fig. 3): kinrefine and the paper's method",
+    "grinding_paths_3d": "grinding in 3-D (Fig. 5): kinrefine and the paper's method",
+    "bimanual_paths_3d": (
+        "bimanual carry in 3-D (after Fig. 7): kinrefine and the paper's method"
+    ),
 }
 
 
@@ -161,6 +185,7 @@ class _Run:
     quiet: bool
     selected: set[str]
     results: dict = field(default_factory=dict)
+    sessions: dict = field(default_factory=dict)
     figures: list = field(default_factory=list)
 
     def data_dir(self, source: str) -> Path:
@@ -303,12 +328,22 @@ def _convergence_source() -> _Source:
     return _Source("convergence", run, ("convergence",))
 
 
-def _panda_pih_source(quick: bool) -> _Source:
+def _method_name(scenario_name: str, method: str) -> str:
+    """A robot session's source name: the scenario's, ``-paper`` for the
+    paper's method."""
+    return scenario_name if method == "kinrefine" else f"{scenario_name}-paper"
+
+
+def _method_option(method: str) -> str:
+    return "" if method == "kinrefine" else " --method paper"
+
+
+def _panda_pih_source(quick: bool, method: str = "kinrefine") -> _Source:
     from kinrefine.diagrams.panda_pih_scenario import (
         PandaPihScenario,
     )
 
-    scenario = PandaPihScenario()
+    scenario = PandaPihScenario(method=method)
     changes = {}
     if quick:
         # The built-in first pass: back up from where the attempt stopped,
@@ -318,9 +353,12 @@ def _panda_pih_source(quick: bool) -> _Source:
         # guided legs' speed in this scenario, not the legs' own speeds.
         changes["guide_speed_profile"] = _faster(scenario.guide_speed_profile)
     scenario = _changed(scenario, changes)
-    command = "kinrefine simulate panda-pih --out data/panda-pih"
+    name = _method_name("panda-pih", method)
+    figures = ("pih_paths", "pih_paths_3d") if method == "kinrefine" else ()
+    figures = figures or ("pih_paths_3d",)
+    command = f"kinrefine simulate panda-pih{_method_option(method)} --out data/{name}"
     if quick:
-        command = "kinrefine figures --quick --only pih_paths --out ."
+        command = f"kinrefine figures --quick --only {' '.join(figures)} --out ."
 
     def run(state: _Run) -> None:
         from kinrefine.diagrams.panda_refinement import (
@@ -330,29 +368,35 @@ def _panda_pih_source(quick: bool) -> _Source:
         from kinrefine.diagrams.session import write_metrics
 
         result = run_panda_pih(scenario)
-        write_metrics(state.data_dir("panda-pih") / "metrics.json", result.metrics)
-        state.plot("pih_paths", ["panda-pih"], lambda p: plot_panda_paths(result, p))
+        write_metrics(state.data_dir(name) / "metrics.json", result.metrics)
+        state.sessions[name] = result
+        if method == "kinrefine":
+            state.plot("pih_paths", [name], lambda p: plot_panda_paths(result, p))
 
-    return _Source("panda-pih", run, ("pih_paths",), command, changes)
+    return _Source(name, run, figures, command, changes)
 
 
-def _panda_grinding_source(quick: bool) -> _Source:
+def _panda_grinding_source(quick: bool, method: str = "kinrefine") -> _Source:
     from kinrefine.diagrams.panda_grinding_scenario import (
         PandaGrindingScenario,
     )
 
-    scenario = PandaGrindingScenario()
+    scenario = PandaGrindingScenario(method=method)
     changes = {}
     if quick:
         # Once over the shoe: the first leg of the built-in first pass.
         changes = _quick_changes(scenario, [_faster(scenario.passes[0][:1])], False)
     scenario = _changed(scenario, changes)
-    command = "kinrefine simulate panda-grinding --out data/panda-grinding"
+    name = _method_name("panda-grinding", method)
+    figures = ("grinding_paths_3d",)
+    if method == "kinrefine":
+        figures = ("grinding_paths", "grinding_force", *figures)
+    command = (
+        f"kinrefine simulate panda-grinding{_method_option(method)} --out data/{name}"
+    )
     if quick:
         changes["first_shoe_replay"] = False
-        command = (
-            "kinrefine figures --quick --only grinding_paths grinding_force --out ."
-        )
+        command = f"kinrefine figures --quick --only {' '.join(figures)} --out ."
 
     def run(state: _Run) -> None:
         from kinrefine.diagrams.panda_grinding import (
@@ -363,21 +407,72 @@ def _panda_grinding_source(quick: bool) -> _Source:
         from kinrefine.diagrams.session import write_metrics
 
         result = run_panda_grinding(scenario, first_shoe_replay=not quick)
-        folder = state.data_dir("panda-grinding")
-        write_metrics(folder / "metrics.json", result.metrics)
-        sources = ["panda-grinding"]
-        state.plot("grinding_paths", sources, lambda p: plot_grinding_paths(result, p))
-        state.plot(
-            "grinding_force", sources, lambda p: plot_force_along_path(result, p)
-        )
+        write_metrics(state.data_dir(name) / "metrics.json", result.metrics)
+        state.sessions[name] = result
+        if method == "kinrefine":
+            sources = [name]
+            state.plot(
+                "grinding_paths", sources, lambda p: plot_grinding_paths(result, p)
+            )
+            state.plot(
+                "grinding_force", sources, lambda p: plot_force_along_path(result, p)
+            )
 
-    return _Source(
-        "panda-grinding",
-        run,
-        ("grinding_paths", "grinding_force"),
-        command,
-        changes,
+    return _Source(name, run, figures, command, changes)
+
+
+def _dual_lwr_source(quick: bool, method: str = "kinrefine") -> _Source:
+    from kinrefine.diagrams.dual_lwr import DualLwrPolesScenario
+
+    scenario = DualLwrPolesScenario(method=method)
+    name = _method_name("dual-lwr-poles", method)
+    command = (
+        f"kinrefine simulate dual-lwr-poles{_method_option(method)} --out data/{name}"
     )
+    changes = {}
+    if quick:
+        # Once over the obstacle, the first leg of the scenario's own
+        # shortened session, and no insertion (the session runs at about a
+        # quarter of real time).
+        changes = {"passes": scenario.quick_passes[:1], "insertion_depth_m": 0.0}
+        command = "kinrefine figures --quick --only bimanual_paths_3d --out ."
+    scenario = _changed(scenario, changes)
+
+    def run(state: _Run) -> None:
+        from kinrefine.diagrams.dual_lwr import run_dual_lwr_poles
+        from kinrefine.diagrams.session import write_metrics
+
+        with ProgressReporter(f"  {name}", quiet=state.quiet) as progress:
+            result = run_dual_lwr_poles(scenario, progress=progress)
+        write_metrics(state.data_dir(name) / "metrics.json", result.metrics)
+        state.sessions[name] = result
+
+    return _Source(name, run, ("bimanual_paths_3d",), command, changes)
+
+
+METHOD_FIGURES = {
+    "pih_paths_3d": ("panda-pih", "plot_pih_paths_3d"),
+    "grinding_paths_3d": ("panda-grinding", "plot_grinding_paths_3d"),
+    "bimanual_paths_3d": ("dual-lwr-poles", "plot_bimanual_paths_3d"),
+}
+"""The figures drawn for both methods: figure -> (scenario source, drawing
+function of :mod:`kinrefine.analysis.method_figures`)."""
+
+
+def _methods_source(figure: str) -> _Source:
+    """The figure ``figure`` of :data:`METHOD_FIGURES` from the sessions of
+    both methods, once both have run."""
+    scenario_name, function = METHOD_FIGURES[figure]
+
+    def run(state: _Run) -> None:
+        from kinrefine.analysis import method_figures
+
+        names = [_method_name(scenario_name, m) for m in METHODS]
+        results = dict(zip(METHODS, (state.sessions[n] for n in names)))
+        draw = getattr(method_figures, function)
+        state.plot(figure, names, lambda p: draw(results, p))
+
+    return _Source(figure, run, (figure,))
 
 
 def _stability_source(variant: str, quick: bool) -> _Source:
@@ -427,8 +522,13 @@ def plan(quick: bool = False, only=None) -> list[_Source]:
         )
     sources = [_point_source(v, quick) for v in POINT_VARIANTS]
     sources.append(_convergence_source())
-    sources.append(_panda_pih_source(quick))
-    sources.append(_panda_grinding_source(quick))
+    for scenario_source in (
+        _panda_pih_source,
+        _panda_grinding_source,
+        _dual_lwr_source,
+    ):
+        sources += [scenario_source(quick, method) for method in METHODS]
+    sources += [_methods_source(figure) for figure in METHOD_FIGURES]
     sources += [_stability_source(v, quick) for v in STABILITY_VARIANTS]
     if "convergence" not in selected:
         # Variants b and c are there for the convergence figure only.
@@ -443,8 +543,10 @@ class _Steps:
         self.stream = sys.stderr if stream is None else stream
         self.enabled = progress_wanted(self.stream, quiet)
         table = EXPECTED_SECONDS[quick]
+        # A paper-method source takes as long as its kinrefine twin.
+        names = [s.name.removesuffix("-paper") for s in sources]
         self.expected = [
-            table.get(s.name, table.get(s.name.split("_")[0], 5.0)) for s in sources
+            table.get(name, table.get(name.split("_")[0], 5.0)) for name in names
         ]
         self.count = len(sources)
         self.start = time.perf_counter()

@@ -254,6 +254,18 @@ def write_outputs(result: PandaGrindingResult, out) -> list[Path]:
     )
 
 
+def to_shoe_frame(scenario: PandaGrindingScenario):
+    """A function mapping (K, 3) world points to the shoe's frame H: the
+    frame the path figures are drawn in (x_H heel to toe, z_H up)."""
+    X_HW = scenario.X_WH.inverse()
+    R_HW, p_HW = X_HW.rotation().matrix(), X_HW.translation()
+
+    def in_H(points):
+        return np.asarray(points) @ R_HW.T + p_HW
+
+    return in_H
+
+
 def plot_grinding_paths(result: PandaGrindingResult, path_without_suffix) -> list[Path]:
     """Original and refined paths of E, the intended one and both shoes, in
     the path's plane (H's x-z plane)."""
@@ -264,12 +276,7 @@ def plot_grinding_paths(result: PandaGrindingResult, path_without_suffix) -> lis
     from kinrefine.diagrams.style import SINGLE_COLUMN_WIDTH, paper_style, save_figure
 
     scenario = result.scenario
-    X_HW = scenario.X_WH.inverse()
-
-    def in_H(points):
-        points = np.asarray(points)
-        return points @ X_HW.rotation().matrix().T + X_HW.translation()
-
+    in_H = to_shoe_frame(scenario)
     policies = pass_policies(result.initial_policy, result.snapshots)
     phi = np.linspace(0.0, math.pi, 200)
     with paper_style():
@@ -354,5 +361,6 @@ __all__ = [
     "replay_policy",
     "run_panda_grinding",
     "smoothed_force",
+    "to_shoe_frame",
     "write_outputs",
 ]

@@ -33,7 +33,7 @@ def draw_policy_paths(
     target,
     step: float,
     *,
-    plane=(0, 2),
+    plane: tuple[int, int] | None = (0, 2),
     to_frame=None,
     from_progress: float = 0.0,
     target_label: str = "intended",
@@ -45,27 +45,45 @@ def draw_policy_paths(
         policies: (label, CartesianDmp, line style), as :func:`pass_policies`.
         target: the intended path (``p`` (K, 3) [m] and ``progress`` (K,)).
         step: the rollouts' time step [s].
-        plane: the coordinates (i, j) of the horizontal and vertical axis.
+        plane: the coordinates (i, j) of the horizontal and vertical axis;
+            None: all three, on a 3-D Axes (``projection="3d"``).
         to_frame: None, or a function mapping (K, 3) world points to the
             plotted frame (e.g. the shoe's H frame).
         from_progress: draw only the part of each path beyond this progress
             (the part near the housing, for instance).
         target_label: the legend's name for the intended path.
     """
-    i, j = plane
+    axes = (0, 1, 2) if plane is None else plane
 
     def shown(points, progress):
         points = np.asarray(points)
         if to_frame is not None:
             points = to_frame(points)
-        return points[np.asarray(progress) >= from_progress]
+        points = points[np.asarray(progress) >= from_progress]
+        return [points[:, k] for k in axes]
 
-    p = shown(target.p, target.progress)
-    ax.plot(p[:, i], p[:, j], color="k", lw=2.5, alpha=0.35, label=target_label)
+    ax.plot(
+        *shown(target.p, target.progress),
+        color="k",
+        lw=2.5,
+        alpha=0.35,
+        label=target_label,
+    )
     for index, (label, policy, style) in enumerate(policies):
         rollout = policy.rollout(step, 1.0, duration=policy.tau)
-        p = shown(rollout.p, rollout.progress)
-        ax.plot(p[:, i], p[:, j], ls=style, color=f"C{index % 8}", label=label)
+        ax.plot(
+            *shown(rollout.p, rollout.progress),
+            ls=style,
+            color=f"C{index % 8}",
+            label=label,
+        )
+
+
+def original_and_refined(initial_policy, refined_policy) -> list[tuple]:
+    """(label, policy, line style) of the policy before the session and at
+    its end: the two curves of the paper's Figs 3 and 5, in the styles of
+    :func:`pass_policies` (original dashed)."""
+    return [("original", initial_policy, "--"), ("refined", refined_policy, "-")]
 
 
 def draw_bore_section(
@@ -83,3 +101,18 @@ def draw_bore_section(
         lw=2.0,
         label=label,
     )
+
+
+def draw_bore_box(ax, centre, half_width: float, depth: float, label: str) -> None:
+    """A square hole in 3-D: its rim at ``centre`` (3,) [m], four edges of
+    ``depth`` down the world's z, and its floor, on a 3-D Axes (labelled)."""
+    x, y, z = np.asarray(centre, dtype=float)
+    corners = [(-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1)]
+    xs = [x + half_width * cx for cx, _ in corners]
+    ys = [y + half_width * cy for _, cy in corners]
+    style = {"color": "0.3", "lw": 1.2}
+    ax.plot(xs, ys, [z] * 5, **style, label=label)
+    ax.plot(xs, ys, [z - depth] * 5, **style)
+    for cx, cy in corners[:4]:
+        px, py = x + half_width * cx, y + half_width * cy
+        ax.plot([px, px], [py, py], [z, z - depth], **style)

@@ -1,12 +1,11 @@
 """``kinrefine figures --quick``: every figure, as PDF and PNG, from simulations.
 
 One quick run of the command (the shortened sessions of
-:mod:`kinrefine.analysis.figures`) makes the whole set: about 70 s of CPU
-time; 74 s of wall time on an idle 2-core machine, 100 s when other jobs
-share it; nearly all of it goes to the five simulations and the stability
-command.  The figures' content is the scenario modules' business (their
-own tests); here the set must be complete and every file a real,
-non-blank figure.
+:mod:`kinrefine.analysis.figures`) makes the whole set; nearly all of its
+time goes to the nine simulations (the robot scenarios in both methods)
+and the stability command (times: ``docs/experiments/bench.md``).  The
+figures' content is the scenario modules' business (their own tests); here
+the set must be complete and every file a real, non-blank figure.
 """
 
 import io
@@ -112,6 +111,24 @@ def test_each_figure_names_its_source_command_and_time(figures):
 
 
 @pytest.mark.slow
+def test_the_3d_figures_draw_both_methods_as_run(figures):
+    out, report, _ = figures
+    by_name = {figure["name"]: figure for figure in report["figures"]}
+    for figure, scenario in (
+        ("pih_paths_3d", "panda-pih"),
+        ("grinding_paths_3d", "panda-grinding"),
+        ("bimanual_paths_3d", "dual-lwr-poles"),
+    ):
+        assert by_name[figure]["sources"] == [scenario, f"{scenario}-paper"]
+        for name, method in ((scenario, "kinrefine"), (f"{scenario}-paper", "paper")):
+            metrics = json.loads((out / "data" / name / "metrics.json").read_text())
+            assert metrics["scenario"]["method"] == method, name
+            # The paper's method runs eq (25) as written: x(s), the kernels.
+            regressor = metrics["scenario"]["regressor"]
+            assert (regressor == "kernel") == (method == "paper"), (name, regressor)
+
+
+@pytest.mark.slow
 def test_the_quick_point_scenario_file_reruns_as_its_command_says(figures):
     from kinrefine.diagrams.scenario_files import load_scenario
 
@@ -136,6 +153,13 @@ def test_only_runs_the_sources_a_figure_needs():
         "point_c",
         "convergence",
     ]
+    # A figure of both methods runs the scenario's session in each.
+    assert [s.name for s in plan(only=["bimanual_paths_3d"])] == [
+        "dual-lwr-poles",
+        "dual-lwr-poles-paper",
+        "bimanual_paths_3d",
+    ]
+    assert [s.name for s in plan(only=["pih_paths"])] == ["panda-pih"]
     with pytest.raises(ValueError, match="unknown figure bogus"):
         plan(only=["bogus"])
 
