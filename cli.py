@@ -37,7 +37,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
-from kinrefine.diagrams.scenario_registry import SCENARIO_NAMES
+from kinrefine.diagrams.scenario_registry import (
+    BATCH_SCENARIO_NAMES,
+    SCENARIO_NAMES,
+    scenario_entry,
+)
 from kinrefine.diagrams.scenario_registry import SCENARIOS as REGISTERED
 
 # Each command imports what it runs inside its own function, on purpose:
@@ -297,9 +301,10 @@ def _check_simulate_flags(kind, args) -> None:
     """A flag that does not apply to scenario ``kind`` is an error."""
     if args.replay_fps is not None and not args.replay:
         raise ValueError("--replay-fps applies only with --replay")
-    if args.no_batch and kind in ROBOT_SCENARIOS:
+    if args.no_batch and kind in ROBOT_SCENARIOS and kind not in BATCH_SCENARIO_NAMES:
         raise ValueError(
-            "--no-batch: only the point scenario runs the batch-regression baseline"
+            "--no-batch: only the point scenario and dual-lwr-poles run the "
+            "batch-regression baseline"
         )
     if args.variant is not None and kind in ROBOT_SCENARIOS:
         raise ValueError(
@@ -438,6 +443,15 @@ def _simulate_robot(kind, scenario, args, out: Path) -> list:
             f"replay at {fps:g} fps: {statistics['frames']} frames, "
             f"{replay.stat().st_size / 1e6:.1f} MB, built in "
             f"{statistics['seconds']:.1f} s ({replay})"
+        )
+    if kind in BATCH_SCENARIO_NAMES and not args.no_batch:
+        from kinrefine.analysis.refinement_plots import plot_batch_against_recursive
+
+        # ref [16]'s method on the same guidance, the paper's comparison for
+        # this experiment (metrics.json: batch_baseline).
+        batch = getattr(module, scenario_entry(kind).batch_name)(result)
+        written += plot_batch_against_recursive(
+            result.target, result.refined_policy, batch, out / "batch_vs_recursive"
         )
     written = [*written, *module.write_outputs(result, out)]
     if kind == "panda-pih":
@@ -644,7 +658,9 @@ def build_parser(full: bool = True) -> argparse.ArgumentParser:
     )
     simulate.add_argument("--out", default="out", help="output folder")
     simulate.add_argument(
-        "--no-batch", action="store_true", help="skip the batch-regression baseline"
+        "--no-batch",
+        action="store_true",
+        help="skip the batch-regression baseline (point, dual-lwr-poles)",
     )
     simulate.add_argument(
         "--passes",

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from kinrefine.diagrams.batch_baseline import Guidance, batch_baselines
 from kinrefine.diagrams.dual_lwr_scenario import (
     SOCKET_DEPTH,
     DualLwrScenario,
@@ -581,6 +582,34 @@ def insert_poles(
     return metrics, logs
 
 
+def poles_guidance(result: DualLwrPolesResult) -> Guidance:
+    """The guidance the session recorded: the measured absolute pose (the
+    frame the stack refines), the CDMP's progress and direction, up to the
+    end of the last pass."""
+    logs = result.logs
+    return Guidance(
+        times=logs["p_WA"].sample_times(),
+        progress=logs["progress"].data()[0],
+        direction=logs["direction"].data()[0],
+        p_WT=logs["p_WA"].data().T,
+        q_WT=logs["quaternion_WA"].data().T,
+    ).until(result.snapshots[-1]["time"])
+
+
+def poles_batch_baselines(result: DualLwrPolesResult) -> dict:
+    """The batch method of ref [16] (the paper's baseline for this very
+    experiment) replayed on the session's guidance, each way of
+    :data:`~kinrefine.diagrams.batch_baseline.BATCH_REPLAYS`: {label: refined
+    absolute policy}; each one's error to the intended path goes into
+    ``result.metrics["batch_baseline"][label]``, beside the recursive
+    result's in ``passes[-1]``."""
+    batch, errors = batch_baselines(
+        result.initial_policy, result.target, poles_guidance(result)
+    )
+    result.metrics["batch_baseline"] = errors
+    return batch
+
+
 def write_outputs(result: DualLwrPolesResult, out_dir) -> list[Path]:
     """metrics.json and the figure ``paths`` (PNG, PDF) under ``out_dir``."""
     return write_session_outputs(
@@ -654,6 +683,8 @@ __all__ = [
     "intended_absolute_path",
     "make_poles_station",
     "plot_poles",
+    "poles_batch_baselines",
+    "poles_guidance",
     "poles_station_scenario",
     "relative_errors",
     "run_dual_lwr_poles",

@@ -449,6 +449,7 @@ def make_dual_lwr_station(
         "p_WD": log(stack.GetOutputPort("p_WD")),
         "frame": log(stack.GetOutputPort("R_WF")),
         "progress": log(stack.GetOutputPort("progress")),
+        "direction": log(stack.GetOutputPort("direction")),
         "nu": log(stack.GetOutputPort("nu")),
         "p_W1": log(controllers[0].GetOutputPort("p_WE")),
         "p_W2": log(controllers[1].GetOutputPort("p_WE")),

@@ -50,6 +50,11 @@ from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from kinrefine.diagrams.batch_baseline import (
+    Guidance,
+    batch_baselines,
+    replay_batch,
+)
 from kinrefine.diagrams.methods import method_metrics, with_method
 from kinrefine.diagrams.metrics import forward_reverse_consistency
 from kinrefine.diagrams.pass_plan import (
@@ -70,7 +75,6 @@ from kinrefine.diagrams.session import (
     SessionResult,
     collect_logs,
     pass_metrics,
-    policy_error,
     scenario_dict,
     simulation_metrics,
     speed_profile_from_logs,
@@ -83,7 +87,6 @@ from kinrefine.diagrams.station import (
     policy_start_pose,
 )
 from kinrefine.models.demonstrations import peg_in_hole_approach
-from kinrefine.systems.batch_regression import batch_refinement
 from kinrefine.systems.cdmp import CartesianDmp
 from kinrefine.systems.cdmp_system import BidirectionalCdmp
 from kinrefine.systems.displacements import Displacement
@@ -422,57 +425,39 @@ def expected_leg_durations(scenario: PointScenario) -> np.ndarray:
     return expected_plan_durations(legs, scenario.operator.turn_pause)
 
 
+def point_guidance(result: PointResult) -> Guidance:
+    """The guidance a point session recorded: the tool's pose, the CDMP's
+    progress and direction, up to the end of its last counted pass."""
+    logs = result.logs
+    tool = logs["tool"].data()
+    return Guidance(
+        times=logs["cdmp"].sample_times(),
+        progress=logs["progress"].data()[0],
+        direction=logs["cdmp"].data()[14],
+        p_WT=tool[4:7].T,
+        q_WT=tool[0:4].T,
+    ).until(result.snapshots[-1]["time"])
+
+
 def batch_baseline(
     result: PointResult, phase_jitter_s: float = 0.0, phase_source: str = "clock"
 ) -> CartesianDmp:
-    """The batch-regression baseline (ref [16]) replayed on a run's guidance.
-
-    The tool poses the operator guided, the CDMP's progress and direction,
-    up to the end of the last counted pass (the velocity pass is not
-    refinement), go to
-    :func:`~kinrefine.systems.batch_regression.batch_refinement`; returns
-    the policy after its last refit.
-    """
-    logs = result.logs
-    tool = logs["tool"].data()
-    cdmp = logs["cdmp"].data()
-    times = logs["cdmp"].sample_times()
-    end = times <= result.snapshots[-1]["time"]
-    return batch_refinement(
-        result.initial_policy,
-        times[end],
-        logs["progress"].data()[0, end],
-        cdmp[14, end],
-        tool[4:7, end].T,
-        tool[0:4, end].T,
-        phase_jitter_s=phase_jitter_s,
-        phase_source=phase_source,
-    )[-1]
-
-
-BATCH_REPLAYS = (
-    ("clock phase", 0.0, "clock"),
-    ("clock phase, +/-100 ms jitter", 0.1, "clock"),
-    ("phase projected from the pose", 0.0, "projection"),
-)
-"""How the batch baseline is replayed (label, phase jitter [s], phase source
-of :func:`~kinrefine.systems.batch_regression.batch_refinement`): with the
-CDMP's own phase (an implementation inside the controller), with the
-timing errors of a learning process outside it, and with the phase
-recovered from the guided pose (what the paper says ref [16] must do)."""
+    """The batch-regression baseline (ref [16]) replayed on a run's guidance
+    (:func:`point_guidance`); the policy after its last refit."""
+    return replay_batch(
+        result.initial_policy, point_guidance(result), phase_jitter_s, phase_source
+    )
 
 
 def point_batch_baselines(result) -> dict:
-    """The batch baseline replayed each way of :data:`BATCH_REPLAYS` on a
-    point session: {label: refined policy}; each one's error to the target
-    goes into ``result.metrics["batch_baseline"][label]``."""
-    batch = {}
-    result.metrics["batch_baseline"] = {}
-    for label, jitter, source in BATCH_REPLAYS:
-        batch[label] = batch_baseline(result, jitter, source)
-        result.metrics["batch_baseline"][label] = policy_error(
-            batch[label], result.target
-        )
+    """The batch baseline replayed each way of
+    :data:`~kinrefine.diagrams.batch_baseline.BATCH_REPLAYS` on a point
+    session: {label: refined policy}; each one's error to the target goes
+    into ``result.metrics["batch_baseline"][label]``."""
+    batch, errors = batch_baselines(
+        result.initial_policy, result.target, point_guidance(result)
+    )
+    result.metrics["batch_baseline"] = errors
     return batch
 
 
@@ -487,7 +472,6 @@ def place_tool_at_start(handles: PointDiagram, dmp: CartesianDmp, root) -> None:
 
 
 __all__ = [
-    "BATCH_REPLAYS",
     "PointDiagram",
     "PointResult",
     "batch_baseline",
@@ -495,5 +479,6 @@ __all__ = [
     "make_point_diagram",
     "place_tool_at_start",
     "point_batch_baselines",
+    "point_guidance",
     "run_point_refinement",
 ]

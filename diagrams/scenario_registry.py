@@ -39,6 +39,9 @@ class ScenarioEntry:
         robot: a robot scenario of Section IV (run from its dataclass, with
             ``--replay``, a row of the bench), not the point scenario.
         shipped_stems: the stems of its files in ``models/scenarios/``.
+        batch_name: ``batch(result) -> {label: policy}`` in ``module``, which
+            replays ref [16]'s batch regression on a session's guidance
+            (:mod:`kinrefine.diagrams.batch_baseline`), or None.
     """
 
     name: str
@@ -47,6 +50,7 @@ class ScenarioEntry:
     runner_name: str
     robot: bool
     shipped_stems: tuple[str, ...]
+    batch_name: str | None = None
 
     def scenario_class(self) -> type:
         """The scenario dataclass (imports the module)."""
@@ -65,6 +69,7 @@ SCENARIOS = (
         "run_point_refinement",
         robot=False,
         shipped_stems=("point_a", "point_b", "point_c"),
+        batch_name="point_batch_baselines",
     ),
     ScenarioEntry(
         "panda-pih",
@@ -97,12 +102,14 @@ SCENARIOS = (
         "run_dual_lwr_poles",
         robot=True,
         shipped_stems=("dual_lwr_poles",),
+        batch_name="poles_batch_baselines",
     ),
 )
 """Every shipped scenario, in the order the command line lists them."""
 
 SCENARIO_NAMES = tuple(entry.name for entry in SCENARIOS)
 ROBOT_SCENARIO_NAMES = tuple(entry.name for entry in SCENARIOS if entry.robot)
+BATCH_SCENARIO_NAMES = tuple(entry.name for entry in SCENARIOS if entry.batch_name)
 
 
 def scenario_entry(name: str) -> ScenarioEntry:

@@ -329,9 +329,9 @@ def FsImpedanceController_(T):
             _check_arguments(plant, model_instance, frame_E, gains)
             self._backend = resolve_backend(backend)
             # Floats run the station kernels, compiled or interpreted;
-            # AutoDiffXd the term-by-term law.
-            self._compiled = T is float
-            self._kernels = kernels(self._backend)
+            # AutoDiffXd the term-by-term law, and fetches no kernel set.
+            self._float_kernels = T is float
+            self._kernels = kernels(self._backend) if self._float_kernels else None
             self._null_space_damping = positive_finite(
                 "null_space_damping [1/s]", null_space_damping
             )
@@ -351,7 +351,7 @@ def FsImpedanceController_(T):
             self._wrt = JacobianWrtVariable.kV
             self._setup_indices()
             self._no_wrench = np.zeros(6)
-            if self._compiled and self._backend == "numba":
+            if self._float_kernels and self._backend == "numba":
                 self._kernels.warm_up()
 
             nx = self._nq + self._nv
@@ -508,7 +508,7 @@ def FsImpedanceController_(T):
             value carries what it needs, so contexts may interleave.
             """
             plant, plant_context = self._plant, self._plant_context
-            if self._compiled:
+            if self._float_kernels:
                 finite = self._kernels.all_finite(x)
             else:
                 values = _values(x)
@@ -538,7 +538,7 @@ def FsImpedanceController_(T):
                 tau_g = tau_g[index]
                 J = J[:, index]
             v = x[self._nq :]
-            if self._compiled:
+            if self._float_kernels:
                 Lambda_inv = np.empty((6, 6))
                 V_WE = np.empty(6)
                 # A broken model's M (not positive definite) gives no task
@@ -571,8 +571,8 @@ def FsImpedanceController_(T):
                 return zero, zero, 0
             if kinematics.M is None:
                 return self._hold(kinematics)
-            if self._compiled:
-                result = self._compiled_torques(context, kinematics)
+            if self._float_kernels:
+                result = self._kernel_torques(context, kinematics)
                 if result is not None:
                     return result
             desired = [port.Eval(context) for port in self._desired_ports]
@@ -610,7 +610,7 @@ def FsImpedanceController_(T):
                 return self._hold(kinematics)
             return (tau, *self._saturate(tau))
 
-        def _compiled_torques(self, context, kinematics):
+        def _kernel_torques(self, context, kinematics):
             """_torques_from_inputs by :func:`station_kernels.impedance_law`;
             None where the reference law must run (a zero stiffness)."""
             k = kinematics

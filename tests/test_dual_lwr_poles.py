@@ -17,6 +17,8 @@ from kinrefine.diagrams.dual_lwr import (
     held_tool_path,
     insert_poles,
     intended_absolute_path,
+    poles_batch_baselines,
+    poles_guidance,
     run_dual_lwr_poles,
 )
 from kinrefine.diagrams.dual_lwr_scenario import (
@@ -107,6 +109,33 @@ def test_absolute_path_error_falls(session):
     # (3.9 mrad RMS measured; 6.1 before, where the nearest position of
     # the displaced path belongs to another progress).
     assert last["orientation_rms_rad"] < 4.4e-3
+
+
+@pytest.mark.slow
+def test_the_batch_baseline_is_less_accurate_on_the_same_guidance(session):
+    result, _ = session
+    guidance = poles_guidance(result)
+    # The session's own record: one sample a millisecond to the end of the
+    # last pass, forward then back (one change of direction, one refit a
+    # leg), the absolute pose the stack refines.
+    assert guidance.times[-1] == pytest.approx(result.snapshots[-1]["time"], abs=1e-3)
+    assert np.median(np.diff(guidance.times)) == pytest.approx(1e-3, rel=1e-9)
+    assert np.count_nonzero(np.diff(guidance.direction)) == 1
+    batch = poles_batch_baselines(result)
+    errors = result.metrics["batch_baseline"]
+    assert set(batch) == set(errors)
+    recursive = result.metrics["passes"][-1]["position_rms_m"]
+    print({label: error["position_rms_m"] for label, error in errors.items()})
+    # The paper's claim for this experiment (Section IV): the recursive
+    # method is more accurate than ref [16]'s batch regression.  Measured
+    # on this guidance: 1.48 mm RMS against 10.9 mm (the CDMP's own phase),
+    # 7.9 mm (+/-100 ms of jitter) and 22.1 mm (the phase projected from
+    # the pose).  Each refit of a leg that turns inside the path puts a
+    # step at its turn, which the refit differentiates twice.  A factor of
+    # 2 is far inside the measured gap (5x at the least) and far outside
+    # the round-off between backends.
+    for label, error in errors.items():
+        assert recursive < 0.5 * error["position_rms_m"], label
 
 
 @pytest.mark.slow
