@@ -34,11 +34,13 @@ sparsest here, a critical-gain plot, about 5 %), a blank one none."""
 
 @pytest.fixture(scope="module")
 def figures(tmp_path_factory):
-    # As a user runs it: the command line, in a process of its own.
+    # As a user runs it: the command line, in a process of its own.  The
+    # timeout only guards against a hang: the nine quick sessions took
+    # 6.5 min at a load of 4-5 on 2 cores.
     out = tmp_path_factory.mktemp("figures")
     command = [sys.executable, "-m", "kinrefine", "figures", "--quick", "--quiet"]
     result = subprocess.run(
-        [*command, "--out", str(out)], capture_output=True, text=True, timeout=600
+        [*command, "--out", str(out)], capture_output=True, text=True, timeout=1200
     )
     assert result.returncode == 0, result.stdout + result.stderr
     return out, json.loads((out / "figures.json").read_text()), result.stdout

@@ -9,6 +9,10 @@
 # passes needed to reach 90 % (position RMS at or below a tenth of pass 0's
 # 9.26 mm; the same policy and target in every run) come from the table's
 # metrics.passes.K.position_rms_m; success is reaching it by the last pass.
+# The operator knows the intended path (operator.perception 0 mm): the
+# perceiving default's 2 mm bias and 2 mm RMS error set a floor of 2-3 mm
+# on the error, above the 90 % mark, and the study is about the learning
+# law, not the operator.
 # 3 x 2 x 5 x 3 = 90 runs.
 #
 #   kinrefine sweep models/studies/b_paper_method_vs_defaults.yaml --out out/study_b
@@ -18,6 +22,8 @@ description: >-
 scenario: point
 base:
   velocity_profile: []
+  operator:
+    perception: {bias_mm: 0.0, noise_mm: 0.0}
   passes:
     - [[0.6, 0.15], [0.3, 0.15], [1.0, 0.15]]
     - [[0.0, 0.15]]
