@@ -21,7 +21,8 @@ docs/experiments/stability_learning.md.
 * ``methods``: for each method, what it evaluates and which model it uses.
 * ``criterion``: the divergence criterion, shared by the pass map and the
   runs (``force_limit_factor``, ``force_limit_floor_N``, ``run_seconds``),
-  and the runs' stall threshold ``pass_reach`` (progress).
+  the runs' stall threshold ``pass_reach`` (progress) and their runaway
+  distance ``runaway_factor`` (x the 20 mm offset, from the path).
 * ``k_env_grid`` [N/m] (K,); ``parameters``: the reduced loop at each
   (:class:`~kinrefine.analysis.admittance_loop.AdmittanceLoopParams`, SI).
 * ``predicted``: {method: (K,)} K_l [m/N]: ``pass_map`` (bisection on the
@@ -38,8 +39,9 @@ docs/experiments/stability_learning.md.
   ``mean``, ``binding`` (rho where the frozen-time bound binds).
 * ``empirical``: per k_env of the bisection, ``k_env``, ``stable`` and
   ``divergent`` (the bracket) [m/N], ``boundary`` (their geometric mean),
-  ``runs`` [[K_l, failed, peak_force_N], ...] (failed: diverged, or the
-  pass stalled short of progress 0.5); with ``ratio``: {method:
+  ``runs`` [[K_l, failed, peak_force_N, max_distance_m], ...] (failed:
+  diverged, the pass stalled short of progress 0.5, or the tool ran away
+  more than 5 x the 20 mm offset from the path); with ``ratio``: {method:
   prediction / boundary} (goal: in 0.67-1.0).
 """
 
@@ -85,7 +87,8 @@ METHODS = {
         "force (the push along its chord, the normal pull's part along t_p, "
         "t_p tilted by the learned normal velocity), the phase advancing by "
         "it, the learner fed eq (22)'s d' along the normal; fails by the "
-        "runs' rule (force criterion, or progress below pass_reach); "
+        "runs' rule (force criterion, progress below pass_reach, or the "
+        "tool past the runaway distance across the path); "
         "bisection from the pass map's boundary",
     },
     "phase_loop_full": {
@@ -176,8 +179,11 @@ def compute_learning_report(quick: bool = False, workers: int = 2) -> dict:
         "force_limit_factor x k_eff x offset_middle_m, and at least "
         "force_limit_floor_N; a run also diverges when the stack's guard "
         "refuses an update (weights or P not finite); a run that does not "
-        "diverge fails when its pass stalls short of pass_reach (progress)",
+        "diverge fails when its pass stalls short of pass_reach (progress) "
+        "or its tool gets farther from the intended path (nearest point) "
+        "than runaway_factor x offset_middle_m",
         "pass_reach": empirical.PASS_REACH,
+        "runaway_factor": learning_loop.RUNAWAY_FACTOR,
         "force_limit_factor": learning_loop.FORCE_LIMIT_FACTOR,
         "force_limit_floor_N": learning_loop.FORCE_LIMIT_FLOOR,
         "run_seconds": empirical.RUN_SECONDS,
@@ -227,7 +233,9 @@ def _empirical_entries(quick: bool, workers: int) -> list:
             entries.append(
                 {
                     "k_env": k,
-                    "runs": [[r.K_l, r.failed, r.peak_force] for r in runs],
+                    "runs": [
+                        [r.K_l, r.failed, r.peak_force, r.max_distance_m] for r in runs
+                    ],
                 }
             )
         return entries
@@ -281,7 +289,7 @@ def plot_learning_report(report: dict, out: Path) -> list[Path]:
             )
             labelled.add("b")
         else:
-            for K, bad, _ in entry["runs"]:
+            for K, bad, *_ in entry["runs"]:
                 axes.plot(
                     entry["k_env"],
                     K,
@@ -334,7 +342,7 @@ def command_learning_stability(args) -> int:
         else:
             runs = ", ".join(
                 f"{K:.3g}: {'fails' if bad else 'bounded'}"
-                for K, bad, _ in entry["runs"]
+                for K, bad, *_ in entry["runs"]
             )
             print(f"k_env {entry['k_env']:.0e} N/m: {runs}")
     print(f"{len(written)} files in {out} ({report['seconds']:.1f} s)")

@@ -13,7 +13,10 @@ kappa <= 1, which cannot reach past the boundary).
 One run is one short pass (:data:`CONTACT_LEG`: progress 0 -> 0.6, the
 middle of the path where the target is 20 mm off, with the noisy hand) with
 the position gain K_l on the three force axes; the rotational gain is the
-scenario's.  :func:`diverged` is the criterion; :func:`empirical_boundary`
+scenario's.  :func:`diverged` is the criterion, with a pass that stalls
+(:data:`PASS_REACH`) or a tool that runs away from the path
+(:func:`~kinrefine.analysis.learning_loop.runaway_distance`) counted as
+failed too; :func:`empirical_boundary`
 bisects K_l in log space; :func:`empirical_boundaries` runs one bisection
 per k_env in a process pool.
 """
@@ -27,6 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
+from scipy.spatial import cKDTree
 
 from kinrefine.analysis.admittance_loop import AdmittanceLoopParams
 from kinrefine.analysis.learning_loop import (
@@ -34,6 +38,7 @@ from kinrefine.analysis.learning_loop import (
     force_limit,
     leg_nu,
     rho_trajectory,
+    runaway_distance,
 )
 from kinrefine.analysis.phase_pass_map import (
     PhaseLoop,
@@ -269,9 +274,14 @@ class ContactRun:
         stopped_at: simulated time at which the run was stopped, the force
             past the limit [s], or None.
         diverged: the verdict of :func:`diverged`.
-        stalled: not diverged, and the pass stopped short of
+        stalled: not diverged nor run away, and the pass stopped short of
             :data:`PASS_REACH`.
-        failed: diverged or stalled: the verdict the bisection of
+        max_distance_m: the tool's largest distance from the intended path
+            over the run [m].
+        ran_away: not diverged, and the tool went farther from the path
+            than :func:`~kinrefine.analysis.learning_loop.runaway_distance`
+            of the middle offset.
+        failed: diverged, stalled or ran away: the verdict the bisection of
             :func:`empirical_boundary` uses.
     """
 
@@ -285,10 +295,12 @@ class ContactRun:
     diverged: bool
     progress_reached: float = math.nan
     stalled: bool = False
+    max_distance_m: float = math.nan
+    ran_away: bool = False
 
     @property
     def failed(self) -> bool:
-        return self.diverged or self.stalled
+        return self.diverged or self.stalled or self.ran_away
 
 
 def diverged(peak_force: float, limit: float, fault_ticks: int) -> bool:
@@ -333,11 +345,14 @@ def run_contact_segment(
     gain[:3] = K_l
     handles.learner.SetGain(learner_context, gain)
     limit = force_limit(point_loop_params(k_env), scenario.offset_middle_m)
+    runaway = runaway_distance(scenario.offset_middle_m)
+    path = cKDTree(handles.target.p)
     fault_port = handles.learner.GetOutputPort("fault")
-    faults, stopped_at, now = 0, None, 0.0
+    faults, stopped_at, now, farthest = 0, None, 0.0, 0.0
     # Advance in 50 ms chunks and stop early once the force is past the
-    # limit: a divergent run would otherwise integrate kN forces for seconds.
-    hand_log = handles.loggers["hand"]
+    # limit or the tool past the runaway distance: a divergent run would
+    # otherwise integrate kN forces (or metres of drift) for seconds.
+    hand_log, tool_log = handles.loggers["hand"], handles.loggers["tool"]
     while now < seconds - 1e-9:
         now = min(seconds, now + 0.05)
         simulator.AdvanceTo(now)
@@ -346,7 +361,14 @@ def run_contact_segment(
         if not np.all(np.isfinite(data[3:6, -50:])):
             stopped_at = now
             break
+        # The free body's state: [quaternion; p_WT; velocities].
+        p_WT = tool_log.FindLog(simulator.get_context()).data()[4:7, -50:].T
+        if np.all(np.isfinite(p_WT)):
+            farthest = max(farthest, float(np.max(path.query(p_WT)[0])))
         if np.max(np.linalg.norm(data[3:6, -50:], axis=0)) > limit:
+            stopped_at = now
+            break
+        if farthest > runaway:
             stopped_at = now
             break
     log = hand_log.FindLog(simulator.get_context())
@@ -369,26 +391,28 @@ def run_contact_segment(
         stopped_at=stopped_at,
         diverged=verdict,
         progress_reached=reached,
-        stalled=not verdict and not reached >= PASS_REACH,
+        stalled=not verdict and farthest <= runaway and not reached >= PASS_REACH,
+        max_distance_m=farthest,
+        ran_away=not verdict and farthest > runaway,
     )
 
 
 def empirical_boundary(k_env: float, guess: float, *, rtol: float = 0.25) -> dict:
-    """The smallest K_l at which :func:`run_contact_segment` fails (diverges
-    or stalls: :attr:`ContactRun.failed`), by
+    """The smallest K_l at which :func:`run_contact_segment` fails (diverges,
+    stalls or runs away: :attr:`ContactRun.failed`), by
     bisection in log K_l from ``guess`` (the bracket: the last stable and
     the first divergent gain, within a factor 1 + rtol).  Returns
     {"k_env", "stable", "divergent" [m/N], "boundary" (their geometric
-    mean), "runs": [[K_l, failed, peak_force], ...]}."""
+    mean), "runs": [[K_l, failed, peak_force, max_distance_m], ...]}."""
     runs = []
 
     def is_stable(K):
         run = run_contact_segment(k_env, K)
-        runs.append([run.K_l, bool(run.failed), run.peak_force])
+        runs.append([run.K_l, bool(run.failed), run.peak_force, run.max_distance_m])
         return not run.failed
 
     stable = bisect_stable_gain(is_stable, guess, rtol)
-    divergent = min(K for K, bad, _ in runs if bad and K > stable)
+    divergent = min(K for K, bad, *_ in runs if bad and K > stable)
     return {
         "k_env": float(k_env),
         "stable": stable,

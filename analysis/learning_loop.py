@@ -377,6 +377,21 @@ def force_limit(params: AdmittanceLoopParams, offset: float) -> float:
     )
 
 
+RUNAWAY_FACTOR = 5.0
+"""A pass whose tool gets farther from the intended path than this many
+times the target's largest offset (20 mm on the point scenario: 100 mm)
+has run away, whatever the force: against a soft hand the learned path
+drifts off with the force bounded (at 10^2 N/m and K_l 2235 the point
+diagram's tool ends metres off at 16 N).  The point diagram's runs and the
+phase loop's model both fail by it (:func:`runaway_distance`)."""
+
+
+def runaway_distance(offset: float) -> float:
+    """The runaway threshold [m] of :data:`RUNAWAY_FACTOR` for a target
+    offset ``offset`` [m]."""
+    return RUNAWAY_FACTOR * abs(offset)
+
+
 def pass_diverges(
     params: AdmittanceLoopParams,
     trajectory: RhoTrajectory,
@@ -490,6 +505,7 @@ __all__ = [
     "FORCE_LIMIT_FLOOR",
     "LEG_RAMP_S",
     "MAX_GAIN_FACTOR",
+    "RUNAWAY_FACTOR",
     "NormalLoopRun",
     "RhoTrajectory",
     "arm_input_blocks",
@@ -501,6 +517,7 @@ __all__ = [
     "pass_map_bound",
     "predicted_boundary",
     "rho_trajectory",
+    "runaway_distance",
     "simulate_normal_loop",
     "weights_column",
 ]

@@ -33,6 +33,7 @@ from kinrefine.analysis.learning_loop import (
     UNIT_PROBE,
     arm_input_blocks,
     force_limit,
+    runaway_distance,
     weights_column,
 )
 from kinrefine.analysis.stability import (
@@ -122,8 +123,9 @@ class PhaseLoopRun:
     """A run of :func:`simulate_phase_loop`, per tick (K,): time t [s], the
     hand's normal force F (the pass map's) and the magnitude of its whole
     force [N], its component along t_p (eq 18's input) [N], nu, the
-    progress, the hand's push along its chord [N] and t_p . n (the tilt
-    of the tangent by the learned normal velocity); ``reached``: the
+    progress, the hand's push along its chord [N], t_p . n (the tilt
+    of the tangent by the learned normal velocity) and the tool's distance
+    from the intended path across it [m]; ``reached``: the
     largest progress; ``reversed``: a tick at which eq (18) asked for a
     reversal (held at 0 by the model)."""
 
@@ -135,6 +137,7 @@ class PhaseLoopRun:
     progress: np.ndarray
     push: np.ndarray
     tilt: np.ndarray
+    distance: np.ndarray
     reached: float
     reversed: bool
 
@@ -248,7 +251,16 @@ def simulate_phase_loop(
 
     logs = {
         name: np.full(steps, np.nan)
-        for name in ("F", "force", "along", "nu", "progress", "push", "tilt")
+        for name in (
+            "F",
+            "force",
+            "along",
+            "nu",
+            "progress",
+            "push",
+            "tilt",
+            "distance",
+        )
     }
     reached, reversed_ = 0.0, False
     for k in range(steps):
@@ -331,9 +343,12 @@ def simulate_phase_loop(
             # The stack would reverse the CDMP and reset P: outside this
             # model, which holds the phase instead.
             reversed_, nu = True, 0.0
+        # The tool's distance from the intended path across it (the target's
+        # offset at the tool's progress, the tremor left out).
+        distance = math.hypot(x - float(loop.offset(progress)), xb)
         for name, value in zip(
-            ("F", "force", "along", "nu", "progress", "push", "tilt"),
-            (F, force, along, nu, progress, push, a_n),
+            ("F", "force", "along", "nu", "progress", "push", "tilt", "distance"),
+            (F, force, along, nu, progress, push, a_n, distance),
         ):
             logs[name][k] = value
         if not force <= limit:
@@ -428,12 +443,18 @@ def phase_loop_fails(
     feedforward: bool = True,
 ) -> bool:
     """The runs' failure rule on :func:`simulate_phase_loop`: the hand's
-    force past :func:`force_limit` (diverged) or the largest progress below
-    ``loop.pass_reach`` (stalled)."""
+    force past :func:`force_limit` (diverged), the tool farther from the
+    path than :func:`runaway_distance` (ran away), or the largest progress
+    below ``loop.pass_reach`` (stalled)."""
     run = simulate_phase_loop(params, loop, K_l, feedforward=feedforward)
-    limit = force_limit(params, max(abs(loop.offset(v)) for v in loop.progress))
+    offset = max(abs(loop.offset(v)) for v in loop.progress)
     peak = float(np.nanmax(run.force))
-    return not peak <= limit or run.reached < loop.pass_reach
+    farthest = float(np.nanmax(run.distance))
+    return (
+        not peak <= force_limit(params, offset)
+        or not farthest <= runaway_distance(offset)
+        or run.reached < loop.pass_reach
+    )
 
 
 STALL_FLOOR_FACTOR = 1e-6

@@ -151,23 +151,49 @@ def test_bad_inputs_name_themselves():
 
 
 @pytest.mark.slow
-def test_prediction_brackets_the_full_stack_at_one_stiffness():
-    # The pass map's prediction against the full point diagram at 1e2 N/m,
-    # the stiffness where it meets the goal (docs/experiments/
-    # stability_learning.md; at 1e4 and 1e6 N/m the stiff hand stalls the
-    # pass first, the next test): at the prediction the run stays bounded
-    # and completes the pass (the safe side) and at 1.5 x it diverges
-    # (within the goal's 1.5 x): one bisection step either side.  Two runs
-    # of 5-30 s each on the loaded machine.
+def test_a_soft_hand_lets_the_tool_run_away_with_the_force_bounded():
+    # At 1e2 N/m the force criterion alone counted bounded the runs that
+    # carried the tool off the path: the hand does not resist a learned
+    # motion along its chord.  At the plan-nu pass map's prediction (about
+    # 2240 m/N) the tool is past the runaway distance (100 mm, 5 x the
+    # 20 mm offset) from the path within 1.1 s, at 10 N against the 100 N
+    # limit (measured: 342 mm off, stopped at 1.1 s); at K_l 30 it stays
+    # within 3.6 mm (measured) of the path.  The bound 0.2 x the runaway
+    # distance (20 mm, the offset itself) is far above the measured 3.6 mm
+    # and far below any run that drifts (29 mm at K_l 100).  Two runs of
+    # 5-10 s each.
     k_env = 1e2
     params, trajectory, offset = learning_empirical.point_model(k_env)
     predicted = learning_loop.pass_boundary(
         params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
     )
-    at = learning_empirical.run_contact_segment(k_env, predicted)
-    above = learning_empirical.run_contact_segment(k_env, 1.5 * predicted)
-    assert not at.failed, at
-    assert above.diverged, above
+    away = learning_empirical.run_contact_segment(k_env, predicted)
+    assert away.ran_away and away.failed and not away.diverged, away
+    assert away.peak_force < away.limit, away
+    runaway = learning_loop.runaway_distance(0.02)
+    assert away.max_distance_m > runaway, away
+    bounded = learning_empirical.run_contact_segment(k_env, 30.0)
+    assert not bounded.failed, bounded
+    assert bounded.max_distance_m < 0.2 * runaway, bounded
+
+
+@pytest.mark.slow
+def test_the_full_phase_loop_predicts_the_soft_boundary():
+    # The phase loop on both normal axes with the hand's tremor against the
+    # full stack's bisection at 1e2 N/m with the runaway criterion: bounded
+    # at 198, ran away at 235 (the full command's stability.json).  The
+    # prediction, measured 235 (on the unsafe side of the bracket by
+    # 9 % of its geometric mean), must lie within the goal's 1.5 x of the
+    # bracket; the plan-nu pass map (about 2240) is 10 x above it.  About
+    # 35 s.
+    params, trajectory, offset = learning_empirical.point_model(1e2)
+    guess = learning_loop.pass_boundary(
+        params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
+    )
+    loop = learning_empirical.point_phase_loop(1e2, tremor=True, two_axes=True)
+    predicted = phase_pass_map.phase_loop_boundary(params, loop, guess)
+    assert 197.6 / 1.5 <= predicted <= 1.5 * 235.0, predicted
+    assert guess > 5.0 * 235.0, guess
 
 
 @pytest.mark.slow
