@@ -177,6 +177,17 @@ def test_a_soft_hand_lets_the_tool_run_away_with_the_force_bounded():
     assert bounded.max_distance_m < 0.2 * runaway, bounded
 
 
+def _full_phase_loop_prediction(k_env: float) -> tuple[float, float]:
+    """(phase_loop_full's boundary, the plan-nu pass map's it starts from)
+    at ``k_env``, as ``kinrefine stability --loop learning`` computes them."""
+    params, trajectory, offset = learning_empirical.point_model(k_env)
+    guess = learning_loop.pass_boundary(
+        params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
+    )
+    loop = learning_empirical.point_phase_loop(k_env, tremor=True, two_axes=True)
+    return phase_pass_map.phase_loop_boundary(params, loop, guess), guess
+
+
 @pytest.mark.slow
 def test_the_full_phase_loop_predicts_the_soft_boundary():
     # The phase loop on both normal axes with the hand's tremor against the
@@ -186,12 +197,7 @@ def test_the_full_phase_loop_predicts_the_soft_boundary():
     # 9 % of its geometric mean), must lie within the goal's 1.5 x of the
     # bracket; the plan-nu pass map (about 2240) is 10 x above it.  About
     # 35 s.
-    params, trajectory, offset = learning_empirical.point_model(1e2)
-    guess = learning_loop.pass_boundary(
-        params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
-    )
-    loop = learning_empirical.point_phase_loop(1e2, tremor=True, two_axes=True)
-    predicted = phase_pass_map.phase_loop_boundary(params, loop, guess)
+    predicted, guess = _full_phase_loop_prediction(1e2)
     assert 197.6 / 1.5 <= predicted <= 1.5 * 235.0, predicted
     assert guess > 5.0 * 235.0, guess
 
@@ -275,12 +281,7 @@ def test_the_full_phase_loop_predicts_the_10_4_boundary():
     # the noise: other seeds give 0.66-0.76, the noiseless model 1.07
     # (docs/experiments/stability_learning.md); the plan-nu pass map 2.05.
     # About 15 s.
-    params, trajectory, offset = learning_empirical.point_model(1e4)
-    guess = learning_loop.pass_boundary(
-        params, trajectory, offset, feedforward=learning_empirical.FEEDFORWARD
-    )
-    loop = learning_empirical.point_phase_loop(1e4, tremor=True, two_axes=True)
-    predicted = phase_pass_map.phase_loop_boundary(params, loop, guess)
+    predicted, _ = _full_phase_loop_prediction(1e4)
     assert 0.724 / 1.05 <= predicted <= 0.861, predicted
 
 
