@@ -183,9 +183,7 @@ def perceiving_session():
 
 @pytest.mark.slow
 def test_a_shortened_session_converges_to_the_perceived_path(perceiving_session):
-    from kinrefine.diagrams.point_refinement import (
-        policy_error,
-    )
+    from kinrefine.diagrams.session import policy_error
 
     scenario, result = perceiving_session
     perceived = perceived_path(result.target, scenario.operator.perception)
