@@ -354,8 +354,9 @@ def _panda_pih_source(quick: bool, method: str = "kinrefine") -> _Source:
         changes["guide_speed_profile"] = _faster(scenario.guide_speed_profile)
     scenario = _changed(scenario, changes)
     name = _method_name("panda-pih", method)
-    figures = ("pih_paths", "pih_paths_3d") if method == "kinrefine" else ()
-    figures = figures or ("pih_paths_3d",)
+    figures = ("pih_paths_3d",)
+    if method == "kinrefine":
+        figures = ("pih_paths", *figures)
     command = f"kinrefine simulate panda-pih{_method_option(method)} --out data/{name}"
     if quick:
         command = f"kinrefine figures --quick --only {' '.join(figures)} --out ."
